@@ -1,0 +1,321 @@
+"""Irregular average filter (IAF) and modified average filter (MAF): depth -> depth tile.
+
+A *depth tile* summarises the depth around one object as a handful of constant areas
+(Section 2 of the paper). The filter works in the **object frame**: image coordinates
+rotated so that the object's major axis is vertical. In that frame the object area is an
+axis-aligned box of half-extents ``(hw, hl)`` (pixels) around a centre ``(u, v)``; a context
+margin ``m`` (pixels) grows it on every side. The grown box is cut into a ``G x G`` grid:
+
+* columns ``[-hw-m, -hw]``, the box width split into ``inner_splits`` equal parts,
+  ``[hw, hw+m]`` (rows likewise, with ``hl``);
+* the inner cells merge into the single *object area*; the ``4 (G - 1)`` outer cells are the
+  *ring* (surrounding areas).
+
+Ring cell ``k`` is numbered counter-clockwise as the image is displayed, starting from the
+cell right of centre, and stands for the direction ``k * 360 / R`` degrees (R ring cells).
+
+Layouts shipped (DESIGN.md section 4):
+
+* ``IAF17``: ``G = 5`` (box width split in three), 16 ring cells + object = 17 areas
+  lettered a..q in reading order (``h`` the object), each drawn as a 10 x 10 cell: 50 x 50.
+* ``MAF9``: ``G = 3`` (reference [10] of the paper), 8 ring cells + object, 20 x 20 cells:
+  60 x 60.
+
+Each area's value is the mean of its *valid* pixels (depth finite and > 0; 0 and NaN are
+"no reading"). The filter never resamples the image: every pixel gets an area index from its
+rotated coordinates and the means are segment sums, so it is jit-able, vmap-able over
+objects and subareas, and resolution independent.
+
+Conventions: depth in metres along the camera axis; ``u`` = column (right), ``v`` = row
+(down); a rotation ``phi`` (radians) is the image-plane angle of the object frame's x axis
+(the minor axis, angle 0 of Table 1), measured from +u towards -v (counter-clockwise as
+displayed). A direction ``theta`` in the object frame is ``theta + phi`` in the image.
+
+Tile normalisation (used identically by the data generator and the planner): the reference
+level is the deepest valid ring area (the local free-space level, usually the table); each
+area value becomes ``(depth - reference) / DEPTH_SCALE_M``, so free space reads 0,
+obstacles 50-100 mm tall read -0.5..-1, and the object reads minus its height in units of
+10 cm. Areas with no valid pixel take the reference (they look free) and are flagged in
+``Tile.valid``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+DEPTH_SCALE_M = 0.1
+"""Depth differences are divided by this (metres) when a tile is normalised."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TileLayout:
+    """A tile layout as data: the grid, the ring order and the drawn cell size.
+
+    Attributes:
+      name: short identifier, used for checkpoints ("iaf17", "maf9").
+      inner_splits: how many equal columns (and rows) the object box is cut into; the grid
+        has ``inner_splits + 2`` cells per side.
+      cell_px: side of each drawn cell of the output tile, pixels.
+    """
+
+    name: str
+    inner_splits: int
+    cell_px: int
+
+    def __post_init__(self):
+        if self.inner_splits < 1 or self.inner_splits % 2 == 0 or self.cell_px < 1:
+            raise ValueError(
+                f"TileLayout {self.name!r}: inner_splits must be odd and >= 1 (a ring cell must "
+                f"sit right of centre), cell_px >= 1; got {self.inner_splits}, {self.cell_px}"
+            )
+
+    @property
+    def grid(self) -> int:
+        return self.inner_splits + 2
+
+    @property
+    def tile_px(self) -> int:
+        """Side of the rendered tile, pixels."""
+        return self.grid * self.cell_px
+
+    @functools.cached_property
+    def ring_cells(self) -> tuple[tuple[int, int], ...]:
+        """(row, col) of ring cell k, counter-clockwise from the cell right of centre."""
+        g = self.grid
+        c = g // 2
+        path = [(r, g - 1) for r in range(c, 0, -1)]  # up the right column
+        path += [(0, col) for col in range(g - 1, 0, -1)]  # left along the top row
+        path += [(r, 0) for r in range(0, g - 1)]  # down the left column
+        path += [(g - 1, col) for col in range(0, g - 1)]  # right along the bottom row
+        path += [(r, g - 1) for r in range(g - 1, c, -1)]  # up the right column to the start
+        assert len(path) == 4 * (g - 1) and len(set(path)) == len(path)
+        return tuple(path)
+
+    @property
+    def n_ring(self) -> int:
+        return 4 * (self.grid - 1)
+
+    @property
+    def n_areas(self) -> int:
+        return self.n_ring + 1
+
+    @property
+    def n_pairs(self) -> int:
+        """Opposite ring cells (k, k + R/2) form a pair: one closing direction."""
+        return self.n_ring // 2
+
+    @functools.cached_property
+    def cell_area(self) -> np.ndarray:
+        """(G, G) int array: the area index of each grid cell.
+
+        Areas are lettered in reading order; the object area takes its letter after the ring
+        cells of the rows above it and the left/right ends of its first row (IAF17: a-e top
+        row, f g, h = object, i-l, m-q bottom row).
+        """
+        g = self.grid
+        out = np.full((g, g), -1, np.int64)
+        nxt = 0
+        for r in range(g):
+            for col in (range(g) if r in (0, g - 1) else (0, g - 1)):
+                out[r, col] = nxt
+                nxt += 1
+            if r == 1:  # the object's letter follows the ends of its first row
+                out[1 : g - 1, 1 : g - 1] = nxt
+                nxt += 1
+        return out
+
+    @property
+    def object_area(self) -> int:
+        return int(self.cell_area[1, 1])
+
+    @functools.cached_property
+    def ring_area(self) -> np.ndarray:
+        """(R,) int array: area index of ring cell k."""
+        return np.array([self.cell_area[r, c] for r, c in self.ring_cells], np.int64)
+
+    @functools.cached_property
+    def pixel_area(self) -> np.ndarray:
+        """(S, S) int array: area index of every pixel of the rendered tile."""
+        return np.kron(self.cell_area, np.ones((self.cell_px, self.cell_px), np.int64))
+
+    def edges(self, half_extent: jax.Array, margin: jax.Array) -> jax.Array:
+        """Cell boundaries along one axis, ``(G + 1,)``, for a half-extent and margin."""
+        n = self.inner_splits
+        inner = -half_extent + 2.0 * half_extent * jnp.arange(n + 1) / n
+        return jnp.concatenate(
+            [jnp.reshape(-half_extent - margin, (1,)), inner, jnp.reshape(half_extent + margin, (1,))]
+        )
+
+    def __hash__(self):
+        return hash((self.name, self.inner_splits, self.cell_px))
+
+    def __eq__(self, other):
+        return isinstance(other, TileLayout) and (self.name, self.inner_splits, self.cell_px) == (
+            other.name,
+            other.inner_splits,
+            other.cell_px,
+        )
+
+
+IAF17 = TileLayout(name="iaf17", inner_splits=3, cell_px=10)
+MAF9 = TileLayout(name="maf9", inner_splits=1, cell_px=20)
+LAYOUTS = {IAF17.name: IAF17, MAF9.name: MAF9}
+
+
+def get_layout(name: str) -> TileLayout:
+    """Looks a layout up by name; raises a ValueError naming the known ones."""
+    try:
+        return LAYOUTS[name]
+    except KeyError:
+        raise ValueError(f"unknown tile layout {name!r}; known: {sorted(LAYOUTS)}") from None
+
+
+@struct.dataclass
+class ObjectArea:
+    """The object area ``h`` in the object frame.
+
+    Attributes:
+      center: (2,) pixel coordinates (u, v) of the box centre in the image.
+      half_extent: (2,) half width (along the object frame's x, the minor axis) and half
+        length (along its y, the major axis), pixels.
+      rotation: () image-plane angle of the object frame's x axis, radians (see module doc).
+    """
+
+    center: jax.Array
+    half_extent: jax.Array
+    rotation: jax.Array
+
+
+@struct.dataclass
+class Tile:
+    """A depth tile.
+
+    Attributes:
+      image: (S, S) float32 normalised tile (see module doc), the GPEM's input.
+      area_depth: (A,) mean depth of each area, metres; empty areas hold the reference.
+      valid: (A,) bool, whether each area had at least one valid pixel.
+      reference: () the free-space level used for normalisation, metres.
+    """
+
+    image: jax.Array
+    area_depth: jax.Array
+    valid: jax.Array
+    reference: jax.Array
+
+
+def object_frame_coords(shape: tuple[int, int], area: ObjectArea) -> tuple[jax.Array, jax.Array]:
+    """Object-frame coordinates of every pixel centre, ``(x, y)`` each ``(H, W)``, pixels.
+
+    ``x`` runs along the object's minor axis, ``y`` along the major axis pointing down the
+    displayed tile (the image's +v when the rotation is 0).
+    """
+    h, w = shape
+    v, u = jnp.meshgrid(jnp.arange(h, dtype=jnp.float32), jnp.arange(w, dtype=jnp.float32), indexing="ij")
+    du = u - area.center[0]
+    dv = v - area.center[1]
+    c, s = jnp.cos(area.rotation), jnp.sin(area.rotation)
+    return du * c - dv * s, du * s + dv * c
+
+
+def area_index_map(shape: tuple[int, int], area: ObjectArea, margin, layout: TileLayout) -> jax.Array:
+    """(H, W) int32 area index of every pixel; ``layout.n_areas`` for pixels outside the tile.
+
+    Cells are half-open intervals ``[e_i, e_{i+1})`` of the object-frame coordinates.
+    """
+    x, y = object_frame_coords(shape, area)
+    margin = jnp.asarray(margin, jnp.float32)
+    ex = layout.edges(area.half_extent[0], margin)
+    ey = layout.edges(area.half_extent[1], margin)
+    col = jnp.searchsorted(ex, x, side="right") - 1
+    row = jnp.searchsorted(ey, y, side="right") - 1
+    g = layout.grid
+    inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
+    cell_area = jnp.asarray(layout.cell_area, jnp.int32)
+    idx = cell_area[jnp.clip(row, 0, g - 1), jnp.clip(col, 0, g - 1)]
+    return jnp.where(inside, idx, layout.n_areas).astype(jnp.int32)
+
+
+def valid_depth(depth: jax.Array) -> jax.Array:
+    """Bool mask of pixels with a reading (finite and > 0)."""
+    return jnp.isfinite(depth) & (depth > 0)
+
+
+def area_means(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -> tuple[jax.Array, jax.Array]:
+    """Mean valid depth and valid-pixel count of every area.
+
+    Args:
+      depth: (H, W) metres; 0 / NaN / inf are holes and are never averaged in.
+      area: the object area in the object frame.
+      margin: context margin, pixels (scalar).
+      layout: the tile layout.
+
+    Returns:
+      ``(mean, count)``: (A,) float32 mean depth (0 where count is 0) and (A,) int32 count.
+    """
+    depth = jnp.asarray(depth, jnp.float32)
+    chex.assert_rank(depth, 2)
+    idx = area_index_map(depth.shape, area, margin, layout).reshape(-1)
+    ok = valid_depth(depth).reshape(-1)
+    vals = jnp.where(ok, depth.reshape(-1), 0.0)
+    n = layout.n_areas + 1
+    total = jax.ops.segment_sum(vals, idx, num_segments=n)[:-1]
+    count = jax.ops.segment_sum(ok.astype(jnp.int32), idx, num_segments=n)[:-1]
+    mean = jnp.where(count > 0, total / jnp.maximum(count, 1), 0.0)
+    return mean, count
+
+
+def normalise_areas(area_depth: jax.Array, valid: jax.Array, layout: TileLayout):
+    """Fills empty areas and normalises area depths (module doc). Shared by generator and planner.
+
+    Args:
+      area_depth: (..., A) mean depth per area, metres.
+      valid: (..., A) bool, areas that had a reading.
+
+    Returns:
+      ``(values, filled_depth, reference)``: normalised (..., A), metres (..., A) with empty
+      areas filled by the reference, and the reference level (...,).
+    """
+    ring = jnp.asarray(layout.ring_area)
+    ring_depth = area_depth[..., ring]
+    ring_valid = valid[..., ring]
+    ring_max = jnp.max(jnp.where(ring_valid, ring_depth, -jnp.inf), axis=-1)
+    obj_depth = area_depth[..., layout.object_area]
+    obj_valid = valid[..., layout.object_area]
+    reference = jnp.where(
+        jnp.any(ring_valid, axis=-1), ring_max, jnp.where(obj_valid, obj_depth, 0.0)
+    )
+    filled = jnp.where(valid, area_depth, reference[..., None])
+    values = (filled - reference[..., None]) / DEPTH_SCALE_M
+    return values, filled, reference
+
+
+def render_tile(values: jax.Array, layout: TileLayout) -> jax.Array:
+    """Draws per-area values as the tile image: (..., A) -> (..., S, S)."""
+    return values[..., jnp.asarray(layout.pixel_area)]
+
+
+def make_tile(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -> Tile:
+    """The irregular (or modified) average filter: depth image + object area -> Tile.
+
+    Args:
+      depth: (H, W) float metres, holes as 0 or NaN.
+      area: object area in the object frame (pixels, radians).
+      margin: context margin around the area, pixels.
+      layout: ``IAF17``, ``MAF9`` or another TileLayout.
+    """
+    mean, count = area_means(depth, area, margin, layout)
+    valid = count > 0
+    values, filled, reference = normalise_areas(mean, valid, layout)
+    return Tile(image=render_tile(values, layout), area_depth=filled, valid=valid, reference=reference)
+
+
+def angle_of_ring_cell(k, layout: TileLayout):
+    """Direction (radians, object frame) that ring cell k stands for."""
+    return 2.0 * np.pi * np.asarray(k) / layout.n_ring

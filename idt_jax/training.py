@@ -1,0 +1,327 @@
+"""GPEM training with the data generator fused into the step (purejaxrl style).
+
+Each step draws a fresh batch on the device (``datagen.generate``), runs the GPEM, computes
+the head's loss and applies the optimiser. ``log_every`` steps run as one jitted
+``lax.scan``; the host sees the device only between such chunks (for logging, the NaN check
+and the per-epoch checkpoint). The batch of step ``t`` is drawn with
+``fold_in(data_key, t)``, so a resumed run sees exactly the data an uninterrupted one would
+and ends with the same parameters.
+
+Config fields (ml_collections ConfigDict, see ``configs/paper.py``) are checked by
+:func:`validate_config`, which names the offending field.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import pathlib
+import shutil
+import time
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+import optax
+from flax import struct
+
+from idt_jax import datagen, gpem
+from idt_jax import tiles as tiles_lib
+
+OPTIMIZERS = ("rmsprop", "adam", "sgd")
+
+
+@struct.dataclass
+class TrainState:
+    model: gpem.GPEM
+    opt_state: optax.OptState
+    step: jax.Array  # () int32, steps taken
+
+
+def default_config() -> ml_collections.ConfigDict:
+    """The paper's settings (Table 2) on IAF17; ``configs/*.py`` start from this."""
+    c = ml_collections.ConfigDict()
+    c.layout = "iaf17"
+    c.model = ml_collections.ConfigDict(dict(head="scalar", features=(8, 16), kernel=3, dense=(64,), input_pool=5))
+    c.optimizer = "rmsprop"
+    c.learning_rate = 0.01
+    c.epochs = 30
+    c.steps_per_epoch = 2000
+    c.batch_size = 1000
+    c.log_every = 500
+    c.seed = 0
+    c.workdir = "workdirs/paper"
+    c.resume = False
+    c.checkpoint = True
+    c.heldout_samples = 10000
+    c.exhaustive_every_epoch = True
+    c.progress = True
+    c.generator = ml_collections.ConfigDict(
+        dict(background_m=(0.40, 0.90), obstacle_gap_m=(0.05, 0.10), object_height_m=(0.01, 0.15))
+    )
+    return c
+
+
+def validate_config(c: ml_collections.ConfigDict) -> None:
+    """Raises ValueError naming the field for impossible or unknown settings."""
+    known = set(default_config().keys())
+    unknown = set(c.keys()) - known
+    if unknown:
+        raise ValueError(f"unknown config field(s): {sorted(unknown)}; known: {sorted(known)}")
+
+    def need(cond, field, msg):
+        if not cond:
+            raise ValueError(f"config.{field}={c_get(field)!r}: {msg}")
+
+    def c_get(field):
+        v = c
+        for part in field.split("."):
+            v = v[part]
+        return v
+
+    need(c.layout in tiles_lib.LAYOUTS, "layout", f"must be one of {sorted(tiles_lib.LAYOUTS)}")
+    need(c.model.head in gpem.HEADS, "model.head", f"must be one of {gpem.HEADS}")
+    need(
+        len(c.model.features) >= 1 and all(int(f) >= 1 for f in c.model.features),
+        "model.features",
+        "must be positive channel counts",
+    )
+    need(int(c.model.kernel) >= 1, "model.kernel", "must be >= 1")
+    need(all(int(w) >= 1 for w in c.model.dense), "model.dense", "must be positive widths")
+    need(c.optimizer in OPTIMIZERS, "optimizer", f"must be one of {OPTIMIZERS}")
+    need(
+        isinstance(c.learning_rate, (int, float)) and math.isfinite(c.learning_rate) and c.learning_rate > 0,
+        "learning_rate",
+        "must be a finite positive number",
+    )
+    for f in ("epochs", "steps_per_epoch", "batch_size", "log_every"):
+        need(isinstance(c[f], int) and c[f] >= 1, f, "must be an integer >= 1")
+    need(c.steps_per_epoch % c.log_every == 0, "log_every", f"must divide steps_per_epoch={c.steps_per_epoch}")
+    need(isinstance(c.heldout_samples, int) and c.heldout_samples >= 1, "heldout_samples", "must be >= 1")
+    extra_gen = set(c.generator.keys()) - set(default_config().generator.keys())
+    if extra_gen:
+        raise ValueError(f"unknown config field(s): {sorted('generator.' + k for k in extra_gen)}")
+    try:
+        generator_config(c)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"config.generator: {e}") from e
+    layout = tiles_lib.get_layout(c.layout)
+    need(
+        isinstance(c.model.input_pool, int) and c.model.input_pool >= 1 and layout.cell_px % c.model.input_pool == 0,
+        "model.input_pool",
+        f"must be a positive divisor of the {c.layout} cell size {layout.cell_px}",
+    )
+    fc_in = layout.tile_px // c.model.input_pool // 2 ** len(c.model.features)
+    need(fc_in >= 1, "model.features", f"{len(c.model.features)} pooling layers shrink the tile to nothing")
+
+
+def generator_config(c) -> datagen.GeneratorConfig:
+    g = c.generator
+    return datagen.GeneratorConfig(
+        background_m=tuple(float(x) for x in g.background_m),
+        obstacle_gap_m=tuple(float(x) for x in g.obstacle_gap_m),
+        object_height_m=tuple(float(x) for x in g.object_height_m),
+    )
+
+
+def make_optimizer(c) -> optax.GradientTransformation:
+    if c.optimizer == "rmsprop":
+        # Keras' RMSprop (the paper's framework): rho 0.9, eps 1e-7.
+        return optax.rmsprop(c.learning_rate, decay=0.9, eps=1e-7)
+    if c.optimizer == "adam":
+        return optax.adam(c.learning_rate)
+    return optax.sgd(c.learning_rate, momentum=0.9)
+
+
+def init_state(c, key) -> TrainState:
+    layout = tiles_lib.get_layout(c.layout)
+    m = c.model
+    model = gpem.init(key, layout, m.head, tuple(m.features), int(m.kernel), tuple(m.dense), int(m.input_pool))
+    return TrainState(model=model, opt_state=make_optimizer(c).init(model.params), step=jnp.int32(0))
+
+
+def make_train_chunk(c):
+    """A jitted ``(state, data_key) -> (state, metrics)`` running ``c.log_every`` steps.
+
+    ``metrics`` holds per-step ``loss`` and ``accuracy`` (on the step's own batch), (n,).
+    """
+    layout = tiles_lib.get_layout(c.layout)
+    tx = make_optimizer(c)
+    gen_cfg = generator_config(c)
+    batch, n_steps, head = c.batch_size, c.log_every, c.model.head
+
+    def step_fn(state: TrainState, data_key):
+        tiles, labels = datagen.generate(jax.random.fold_in(data_key, state.step), batch, layout, gen_cfg)
+
+        def loss_of(params):
+            out = gpem.apply(state.model.replace(params=params), tiles)
+            return gpem.loss_fn(head, layout, out, labels), out
+
+        (loss, out), grads = jax.value_and_grad(loss_of, has_aux=True)(state.model.params)
+        updates, opt_state = tx.update(grads, state.opt_state, state.model.params)
+        params = optax.apply_updates(state.model.params, updates)
+        acc = jnp.mean(gpem.decode(head, layout, out) == labels)
+        new = TrainState(model=state.model.replace(params=params), opt_state=opt_state, step=state.step + 1)
+        return new, {"loss": loss, "accuracy": acc}
+
+    @jax.jit
+    def chunk(state, data_key):
+        return jax.lax.scan(lambda s, _: step_fn(s, data_key), state, None, length=n_steps)
+
+    return chunk
+
+
+@functools.partial(jax.jit, static_argnames=("n", "config"))
+def heldout_accuracy(model: gpem.GPEM, key, n: int, config: datagen.GeneratorConfig) -> jax.Array:
+    tiles, labels = datagen.generate(key, n, model.layout, config)
+    return jnp.mean(gpem.predict_class(model, tiles) == labels)
+
+
+# ---------------------------------------------------------------------------------------
+# Checkpoints of the training state (orbax), one per epoch
+
+
+def _checkpoint_manager(workdir: pathlib.Path):
+    import orbax.checkpoint as ocp  # imported here: only training with checkpoints needs it
+
+    return ocp, ocp.CheckpointManager(
+        (workdir / "checkpoints").absolute(), options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True)
+    )
+
+
+def _save(workdir, epoch, state):
+    ocp, mgr = _checkpoint_manager(workdir)
+    mgr.save(epoch, args=ocp.args.StandardSave(jax.device_get(state)))
+    mgr.wait_until_finished()
+    mgr.close()
+
+
+def _restore_latest(workdir, template: TrainState):
+    ocp, mgr = _checkpoint_manager(workdir)
+    try:
+        epoch = mgr.latest_step()
+        if epoch is None:
+            return None, template
+        try:
+            state = mgr.restore(epoch, args=ocp.args.StandardRestore(jax.device_get(template)))
+        except Exception as e:
+            raise gpem.CheckpointError(
+                f"cannot restore training checkpoint {workdir / 'checkpoints' / str(epoch)}: {e!r}"
+            ) from e
+        return epoch, jax.tree.map(jnp.asarray, state)
+    finally:
+        mgr.close()
+
+
+# ---------------------------------------------------------------------------------------
+# The loop
+
+
+def train(c: ml_collections.ConfigDict, log=print) -> dict:
+    """Trains a GPEM as configured; returns a summary with the final model and accuracies.
+
+    Writes to ``c.workdir``: ``metrics.jsonl`` (one row per chunk and per epoch),
+    ``checkpoints/<epoch>`` (orbax, when ``c.checkpoint``) and ``model.msgpack/json``
+    (the final model, loadable with :func:`idt_jax.gpem.load_model`).
+    """
+    validate_config(c)
+    workdir = pathlib.Path(c.workdir)
+    layout = tiles_lib.get_layout(c.layout)
+    gen_cfg = generator_config(c)
+    init_key, data_key, eval_key = jax.random.split(jax.random.PRNGKey(c.seed), 3)
+    state = init_state(c, init_key)
+    start_epoch = 0
+    if c.resume:
+        if not c.checkpoint:
+            raise ValueError("config.resume=True needs config.checkpoint=True")
+        done, state = _restore_latest(workdir, state)
+        if done is None:
+            log(f"resume: no checkpoint in {workdir / 'checkpoints'}, starting from scratch")
+        else:
+            start_epoch = done + 1
+            log(f"resume: continuing after epoch {done + 1} (step {int(state.step)})")
+    elif workdir.exists():
+        for stale in ("checkpoints", "metrics.jsonl"):
+            p = workdir / stale
+            if p.exists():
+                log(f"fresh run: removing {p} (pass --config.resume=True to continue instead)")
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+    workdir.mkdir(parents=True, exist_ok=True)
+
+    chunk = make_train_chunk(c)
+    chunks_per_epoch = c.steps_per_epoch // c.log_every
+    metrics_file = open(workdir / "metrics.jsonl", "a")
+    t_start = time.perf_counter()
+    summary = {}
+
+    def write(row):
+        metrics_file.write(json.dumps(row) + "\n")
+        metrics_file.flush()
+
+    try:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=(c.epochs - start_epoch) * c.steps_per_epoch,
+            disable=not c.progress,
+            unit="step",
+            dynamic_ncols=True,
+        )
+        for epoch in range(start_epoch, c.epochs):
+            for _ in range(chunks_per_epoch):
+                t0 = time.perf_counter()
+                state, m = chunk(state, data_key)
+                loss = np.asarray(m["loss"])  # the host sync of this chunk
+                dt = time.perf_counter() - t0
+                step = int(state.step)
+                if not np.all(np.isfinite(loss)):
+                    bad = step - c.log_every + int(np.argmin(np.isfinite(loss)))
+                    raise FloatingPointError(
+                        f"loss became {loss[~np.isfinite(loss)][0]} at step {bad} (epoch {epoch + 1}); "
+                        f"training stopped. Lower config.learning_rate (now {c.learning_rate})."
+                    )
+                row = dict(
+                    epoch=epoch + 1,
+                    step=step,
+                    loss=float(loss.mean()),
+                    train_accuracy=float(np.mean(m["accuracy"])),
+                    samples_per_s=c.log_every * c.batch_size / dt,
+                    wall_s=time.perf_counter() - t_start,
+                )
+                write(row)
+                bar.update(c.log_every)
+                bar.set_postfix(epoch=epoch + 1, loss=f"{row['loss']:.4f}", acc=f"{row['train_accuracy']:.3f}")
+            held = float(heldout_accuracy(state.model, eval_key, c.heldout_samples, gen_cfg))
+            row = dict(epoch=epoch + 1, step=int(state.step), heldout_accuracy=held)
+            if c.exhaustive_every_epoch or epoch == c.epochs - 1:
+                row["exhaustive_accuracy"] = gpem.exhaustive_accuracy(state.model, layout, config=gen_cfg)
+            row["wall_s"] = time.perf_counter() - t_start
+            write(row)
+            summary.update(row)
+            if c.checkpoint:
+                _save(workdir, epoch, state)
+        bar.close()
+    finally:
+        metrics_file.close()
+
+    if "exhaustive_accuracy" not in summary:  # resumed after the last epoch: nothing ran
+        summary["exhaustive_accuracy"] = gpem.exhaustive_accuracy(state.model, layout, config=gen_cfg)
+        summary["heldout_accuracy"] = float(heldout_accuracy(state.model, eval_key, c.heldout_samples, gen_cfg))
+    summary["samples"] = int(state.step) * c.batch_size
+    summary["wall_s"] = time.perf_counter() - t_start
+    gpem.save_model(
+        workdir / "model",
+        state.model,
+        {
+            "config": json.loads(c.to_json()),
+            "exhaustive_accuracy": summary["exhaustive_accuracy"],
+            "heldout_accuracy": summary["heldout_accuracy"],
+            "samples": summary["samples"],
+            "device": str(jax.devices()[0].device_kind),
+            "jax_version": jax.__version__,
+        },
+    )
+    summary["model"] = state.model
+    return summary

@@ -1,0 +1,31 @@
+"""Trains a GPEM: ``python train.py --config configs/quick.py [--config.field=value ...]``.
+
+Prints a progress bar, writes metrics, checkpoints and the final model to
+``config.workdir``; the last line printed is ``exhaustive_accuracy=<float>``.
+"""
+
+from absl import app, logging
+from ml_collections import config_flags
+
+_CONFIG = config_flags.DEFINE_config_file("config", None, "training config file (configs/*.py)", lock_config=True)
+
+
+def main(argv):
+    logging.set_verbosity(logging.WARNING)  # orbax logs every checkpoint step at INFO
+    if len(argv) > 1:
+        raise app.UsageError(f"unexpected arguments: {argv[1:]}")
+    from idt_jax import training
+
+    config = _CONFIG.value
+    if config is None:
+        raise app.UsageError("--config is required, e.g. --config configs/quick.py")
+    result = training.train(config)
+    print(
+        f"trained {result['samples']:,} samples in {result['wall_s']:.1f} s; "
+        f"held-out accuracy {result['heldout_accuracy']:.4f}; model in {config.workdir}/model.msgpack"
+    )
+    print(f"exhaustive_accuracy={result['exhaustive_accuracy']:.6f}")
+
+
+if __name__ == "__main__":
+    app.run(main)
