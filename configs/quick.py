@@ -1,4 +1,9 @@
-"""CPU-sized IAF17 training for the quickstart and CI (a few minutes on 2 cores)."""
+"""CPU-sized IAF17 training: the README's main command (about 2 minutes on 2 cores).
+
+Uses the ``bins`` head (8-way softmax): on a CPU budget of ~400k samples it reaches >= 0.99
+exhaustive accuracy, where the paper's ``scalar`` head needs the full 60M-sample schedule
+(configs/paper.py, minutes on one GPU) to get there.
+"""
 
 from idt_jax import training
 
@@ -6,9 +11,10 @@ from idt_jax import training
 def get_config():
     c = training.default_config()
     c.workdir = "workdirs/quick"
+    c.model.head = "bins"
     c.epochs = 3
-    c.steps_per_epoch = 400
-    c.log_every = 100
+    c.steps_per_epoch = 1000
+    c.log_every = 250
     c.batch_size = 128
     c.exhaustive_every_epoch = False
     return c

@@ -31,6 +31,7 @@ from idt_jax import datagen, gpem
 from idt_jax import tiles as tiles_lib
 
 OPTIMIZERS = ("rmsprop", "adam", "sgd")
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @struct.dataclass
@@ -44,9 +45,13 @@ def default_config() -> ml_collections.ConfigDict:
     """The paper's settings (Table 2) on IAF17; ``configs/*.py`` start from this."""
     c = ml_collections.ConfigDict()
     c.layout = "iaf17"
-    c.model = ml_collections.ConfigDict(dict(head="scalar", features=(8, 16), kernel=3, dense=(64,), input_pool=5))
+    c.model = ml_collections.ConfigDict(dict(head="scalar", features=(16, 32), kernel=3, dense=(256, 128), input_pool=5))
     c.optimizer = "rmsprop"
     c.learning_rate = 0.01
+    # The paper gives neither the layer widths nor a schedule. Measured on the GPU with the
+    # paper's 60M samples (bench/sweep_gpem.py, README): the scalar head reaches 0.64-0.80
+    # exhaustive accuracy with a constant rate or narrower layers, 1.000 with these.
+    c.lr_schedule = "cosine"
     c.epochs = 30
     c.steps_per_epoch = 2000
     c.batch_size = 1000
@@ -96,6 +101,7 @@ def validate_config(c: ml_collections.ConfigDict) -> None:
         "learning_rate",
         "must be a finite positive number",
     )
+    need(c.lr_schedule in LR_SCHEDULES, "lr_schedule", f"must be one of {LR_SCHEDULES}")
     for f in ("epochs", "steps_per_epoch", "batch_size", "log_every"):
         need(isinstance(c[f], int) and c[f] >= 1, f, "must be an integer >= 1")
     need(c.steps_per_epoch % c.log_every == 0, "log_every", f"must divide steps_per_epoch={c.steps_per_epoch}")
@@ -127,12 +133,16 @@ def generator_config(c) -> datagen.GeneratorConfig:
 
 
 def make_optimizer(c) -> optax.GradientTransformation:
+    """The configured optimiser; ``cosine`` decays the rate to 0 over the whole run."""
+    lr = c.learning_rate
+    if c.lr_schedule == "cosine":
+        lr = optax.cosine_decay_schedule(c.learning_rate, c.epochs * c.steps_per_epoch)
     if c.optimizer == "rmsprop":
         # Keras' RMSprop (the paper's framework): rho 0.9, eps 1e-7.
-        return optax.rmsprop(c.learning_rate, decay=0.9, eps=1e-7)
+        return optax.rmsprop(lr, decay=0.9, eps=1e-7)
     if c.optimizer == "adam":
-        return optax.adam(c.learning_rate)
-    return optax.sgd(c.learning_rate, momentum=0.9)
+        return optax.adam(lr)
+    return optax.sgd(lr, momentum=0.9)
 
 
 def init_state(c, key) -> TrainState:
@@ -219,8 +229,10 @@ def _restore_latest(workdir, template: TrainState):
 # The loop
 
 
-def train(c: ml_collections.ConfigDict, log=print) -> dict:
+def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
     """Trains a GPEM as configured; returns a summary with the final model and accuracies.
+
+    ``on_epoch_end(epoch, state)`` (optional) is called after each epoch's checkpoint.
 
     Writes to ``c.workdir``: ``metrics.jsonl`` (one row per chunk and per epoch),
     ``checkpoints/<epoch>`` (orbax, when ``c.checkpoint``) and ``model.msgpack/json``
@@ -302,6 +314,8 @@ def train(c: ml_collections.ConfigDict, log=print) -> dict:
             summary.update(row)
             if c.checkpoint:
                 _save(workdir, epoch, state)
+            if on_epoch_end is not None:
+                on_epoch_end(epoch, state)
         bar.close()
     finally:
         metrics_file.close()

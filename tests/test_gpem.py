@@ -1,0 +1,84 @@
+"""GPEM heads, decoding, shipped weights and model files."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from idt_jax import datagen, gpem
+from idt_jax.tiles import IAF17, MAF9
+
+
+@pytest.mark.parametrize("head", gpem.HEADS)
+@pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
+def test_targets_decode_to_their_labels(head, layout):
+    """Outputs equal to a head's training target decode to the label and give zero loss."""
+    labels = jnp.arange(layout.n_pairs)
+    angles = jnp.asarray(datagen.class_angles_rad(layout))[labels]
+    if head == "scalar":
+        out = (angles / (np.pi / 2))[:, None]
+    elif head == "bins":
+        out = 50.0 * jax.nn.one_hot(labels, layout.n_pairs)
+    else:
+        out = jnp.stack([jnp.cos(2 * angles), jnp.sin(2 * angles)], -1)
+    np.testing.assert_array_equal(np.asarray(gpem.decode(head, layout, out)), np.asarray(labels))
+    assert float(gpem.loss_fn(head, layout, out, labels)) < 1e-6
+    # A small perturbation keeps the decoded class.
+    noisy = out + 0.02 * jax.random.normal(jax.random.PRNGKey(0), out.shape)
+    np.testing.assert_array_equal(np.asarray(gpem.decode(head, layout, noisy)), np.asarray(labels))
+
+
+def test_doubled_head_wraps_90_to_minus_90():
+    # theta slightly past 90 degrees reads as -89: nearest class is 90 (not -67.5).
+    theta = np.deg2rad(-88.0)
+    out = jnp.array([[np.cos(2 * theta), np.sin(2 * theta)]])
+    assert datagen.class_angles_deg(IAF17)[int(gpem.decode("doubled", IAF17, out)[0])] == 90
+
+
+@pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
+def test_shipped_weights_accuracy(layout):
+    model = gpem.load_pretrained(layout)
+    assert model.layout == layout
+    acc = gpem.exhaustive_accuracy(model, layout)
+    assert acc >= 0.995, acc
+    meta = gpem.pretrained_metadata(layout)
+    assert meta["exhaustive_accuracy"] >= 0.995 and meta["samples"] == 60_000_000
+    tiles, labels = datagen.generate(jax.random.PRNGKey(11), 512, layout)
+    ang = np.asarray(gpem.predict_angle(model, tiles))
+    np.testing.assert_allclose(ang, datagen.class_angles_rad(layout)[np.asarray(labels)], atol=1e-6)
+
+
+def test_exhaustive_accuracy_rejects_other_layout():
+    with pytest.raises(ValueError, match="layout"):
+        gpem.exhaustive_accuracy(gpem.load_pretrained(MAF9), IAF17)
+
+
+def test_model_file_round_trip_and_errors(tmp_path):
+    model = gpem.init(jax.random.PRNGKey(0), MAF9, "bins", (4, 8), 3, (16,), 5)
+    gpem.save_model(tmp_path / "m", model, {"note": "test"})
+    loaded, meta = gpem.load_model(tmp_path / "m")
+    assert meta["note"] == "test" and loaded.head == "bins" and loaded.features == (4, 8)
+    x = datagen.generate(jax.random.PRNGKey(1), 8, MAF9)[0]
+    np.testing.assert_allclose(np.asarray(gpem.apply(loaded, x)), np.asarray(gpem.apply(model, x)), rtol=1e-6)
+
+    with pytest.raises(gpem.CheckpointError, match="does not exist"):
+        gpem.load_model(tmp_path / "missing")
+    (tmp_path / "m.msgpack").write_bytes(b"\x00garbage" * 10)
+    with pytest.raises(gpem.CheckpointError, match="corrupt"):
+        gpem.load_model(tmp_path / "m")
+    # Valid bytes of another architecture.
+    other = gpem.init(jax.random.PRNGKey(0), MAF9, "bins", (4, 16), 3, (16,), 5)
+    gpem.save_model(tmp_path / "o", other)
+    (tmp_path / "m.msgpack").write_bytes((tmp_path / "o.msgpack").read_bytes())
+    with pytest.raises(gpem.CheckpointError):
+        gpem.load_model(tmp_path / "m")
+    (tmp_path / "m.json").write_text("{not json")
+    with pytest.raises(gpem.CheckpointError, match="metadata"):
+        gpem.load_model(tmp_path / "m")
+
+
+def test_bad_architecture():
+    with pytest.raises(ValueError, match="head"):
+        gpem.init(jax.random.PRNGKey(0), IAF17, "regress")
+    with pytest.raises(ValueError, match="input_pool"):
+        gpem.init(jax.random.PRNGKey(0), IAF17, "scalar", input_pool=3)

@@ -1,0 +1,149 @@
+"""IAF / MAF against a deliberately slow pixel-loop NumPy reference."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from idt_jax import tiles
+from idt_jax.tiles import IAF17, MAF9, ObjectArea
+
+
+def reference_area_means(depth, center, half_extent, rotation, margin, layout):
+    """Loops over pixels; float64; returns (means, counts, min distance of a pixel to an edge)."""
+    h, w = depth.shape
+    g = layout.grid
+    n = layout.inner_splits
+
+    def edges(he):
+        inner = [-he + 2 * he * j / n for j in range(n + 1)]
+        return [-he - margin] + inner + [he + margin]
+
+    ex, ey = edges(half_extent[0]), edges(half_extent[1])
+    sums = np.zeros(layout.n_areas)
+    counts = np.zeros(layout.n_areas, int)
+    closest = math.inf
+    c, s = math.cos(rotation), math.sin(rotation)
+    for v in range(h):
+        for u in range(w):
+            du, dv = u - center[0], v - center[1]
+            x = du * c - dv * s
+            y = du * s + dv * c
+            closest = min(closest, min(abs(x - e) for e in ex), min(abs(y - e) for e in ey))
+            col = row = None
+            for i in range(g):
+                if ex[i] <= x < ex[i + 1]:
+                    col = i
+                if ey[i] <= y < ey[i + 1]:
+                    row = i
+            if col is None or row is None:
+                continue
+            d = depth[v, u]
+            if not (math.isfinite(d) and d > 0):
+                continue
+            a = layout.cell_area[row, col]
+            sums[a] += d
+            counts[a] += 1
+    means = np.where(counts > 0, sums / np.maximum(counts, 1), 0.0)
+    return means, counts, closest
+
+
+def random_case(rng, shape=(36, 48)):
+    depth = rng.uniform(0.3, 0.9, shape)
+    holes = rng.random(shape) < 0.1
+    depth[holes] = rng.choice([0.0, np.nan], holes.sum())
+    center = rng.uniform([10, 8], [shape[1] - 10, shape[0] - 8])
+    half = rng.uniform([2.0, 3.0], [7.0, 10.0])
+    rotation = rng.uniform(-math.pi, math.pi)
+    margin = rng.uniform(2.0, 6.0)
+    return depth.astype(np.float32), center, half, rotation, margin
+
+
+@pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
+def test_area_means_match_pixel_loop_reference(layout):
+    rng = np.random.default_rng(0)
+    done = 0
+    while done < 6:
+        depth, center, half, rot, margin = random_case(rng)
+        ref_mean, ref_count, closest = reference_area_means(depth.astype(np.float64), center, half, rot, margin, layout)
+        if closest < 1e-3:  # float32 vs float64 could place this pixel in either cell
+            continue
+        area = ObjectArea(jnp.asarray(center, jnp.float32), jnp.asarray(half, jnp.float32), jnp.float32(rot))
+        mean, count = tiles.area_means(depth, area, margin, layout)
+        np.testing.assert_array_equal(np.asarray(count), ref_count)
+        np.testing.assert_allclose(np.asarray(mean), ref_mean, rtol=1e-5, atol=1e-6)
+        done += 1
+
+
+def test_holes_never_averaged_and_empty_areas_flagged():
+    depth = np.full((40, 40), 0.8, np.float32)
+    depth[:, :18] = np.nan  # the left column of cells (u in [12, 18)) has no reading
+    depth[18:22, 18:22] = 0.7
+    area = ObjectArea(jnp.array([20.0, 20.0]), jnp.array([2.0, 2.0]), jnp.float32(0.0))
+    tile = tiles.make_tile(depth, area, 6.0, IAF17)
+    assert np.all(np.isfinite(np.asarray(tile.image)))
+    valid = np.asarray(tile.valid)
+    left = [IAF17.cell_area[r, 0] for r in range(5)]
+    assert not valid[left].any()
+    assert valid[IAF17.object_area]
+    np.testing.assert_allclose(float(tile.reference), 0.8, atol=1e-6)
+    # Empty areas read as the reference (free), the object as its height in 10 cm units.
+    img = np.asarray(tile.image)
+    np.testing.assert_allclose(img[25, 2], 0.0, atol=1e-6)
+    np.testing.assert_allclose(img[25, 25], -1.0, atol=1e-5)
+
+
+def test_all_holes_gives_finite_zero_tile():
+    depth = np.zeros((30, 30), np.float32)
+    area = ObjectArea(jnp.array([15.0, 15.0]), jnp.array([3.0, 3.0]), jnp.float32(0.3))
+    tile = tiles.make_tile(depth, area, 4.0, IAF17)
+    assert not np.asarray(tile.valid).any()
+    np.testing.assert_array_equal(np.asarray(tile.image), 0.0)
+
+
+def test_layout_lettering_and_ring_order():
+    letters = "abcdefghijklmnopq"
+    grid = IAF17.cell_area
+    assert "".join(letters[i] for i in grid[0]) == "abcde"
+    assert letters[grid[1, 0]] + letters[grid[1, 4]] == "fg"
+    assert letters[grid[2, 2]] == "h" and IAF17.object_area == 7
+    assert "".join(letters[i] for i in grid[4]) == "mnopq"
+    ring = IAF17.ring_cells
+    assert ring[0] == (2, 4) and ring[4] == (0, 2) and ring[8] == (2, 0) and ring[12] == (4, 2)
+    assert MAF9.ring_cells[0] == (1, 2) and MAF9.ring_cells[2] == (0, 1)
+    assert IAF17.tile_px == 50 and MAF9.tile_px == 60
+    with pytest.raises(ValueError, match="odd"):
+        tiles.TileLayout("bad", inner_splits=2, cell_px=4)
+    with pytest.raises(ValueError, match="unknown tile layout"):
+        tiles.get_layout("iaf99")
+
+
+def test_ring_direction_matches_image_direction_under_rotation():
+    """A block placed in direction alpha (image) lands in ring cell (alpha - phi) / 22.5."""
+    for phi_deg in (0.0, 30.0, -75.0):
+        for k in (0, 3, 4, 9):
+            depth = np.full((80, 80), 0.8, np.float32)
+            alpha = math.radians(phi_deg + k * 22.5)
+            # A 3x3 block 10 px out in the image direction alpha (CCW from +u towards -v).
+            bu, bv = 40 + 10 * math.cos(alpha), 40 - 10 * math.sin(alpha)
+            depth[int(round(bv)) - 1 : int(round(bv)) + 2, int(round(bu)) - 1 : int(round(bu)) + 2] = 0.7
+            area = ObjectArea(jnp.array([40.0, 40.0]), jnp.array([6.0, 6.0]), jnp.float32(math.radians(phi_deg)))
+            tile = tiles.make_tile(depth, area, 8.0, IAF17)
+            ring_vals = np.asarray(tile.area_depth)[IAF17.ring_area]
+            assert int(np.argmin(ring_vals)) == k, (phi_deg, k, ring_vals)
+
+
+def test_jit_and_vmap_over_objects_equal_loop():
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.4, 0.8, (40, 50)).astype(np.float32)
+    centers = jnp.asarray(rng.uniform(10, 30, (5, 2)), jnp.float32)
+    halves = jnp.asarray(rng.uniform(2, 6, (5, 2)), jnp.float32)
+    rots = jnp.asarray(rng.uniform(-3, 3, 5), jnp.float32)
+    areas = ObjectArea(centers, halves, rots)
+    batched = jax.jit(jax.vmap(lambda a: tiles.make_tile(depth, a, 4.0, IAF17)))(areas)
+    for i in range(5):
+        one = tiles.make_tile(depth, jax.tree.map(lambda x: x[i], areas), 4.0, IAF17)
+        np.testing.assert_allclose(np.asarray(batched.image[i]), np.asarray(one.image), atol=1e-6)
+    assert batched.image.shape == (5, 50, 50)

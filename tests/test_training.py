@@ -1,0 +1,136 @@
+"""The training loop: resume equivalence, NaN stop, config errors, the CLI."""
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from idt_jax import gpem, training
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def tiny_config(workdir, **overrides):
+    c = training.default_config()
+    c.layout = "maf9"  # 175 exhaustive patterns: the end-of-run evaluation is instant
+    c.workdir = str(workdir)
+    c.epochs, c.steps_per_epoch, c.log_every, c.batch_size = 3, 6, 3, 16
+    c.heldout_samples = 64
+    c.exhaustive_every_epoch = False
+    c.progress = False
+    for k, v in overrides.items():
+        setattr(c, k, v)
+    return c
+
+
+class Interrupted(Exception):
+    pass
+
+
+def test_resume_ends_with_the_same_parameters(tmp_path):
+    full = training.train(tiny_config(tmp_path / "full"), log=lambda *a: None)
+
+    def crash_after_first(epoch, state):
+        if epoch == 0:
+            raise Interrupted
+
+    c = tiny_config(tmp_path / "resumed")
+    with pytest.raises(Interrupted):
+        training.train(c, log=lambda *a: None, on_epoch_end=crash_after_first)
+    messages = []
+    c.resume = True
+    resumed = training.train(c, log=messages.append)
+    assert any("continuing after epoch 1" in m for m in messages)
+    for a, b in zip(jax.tree.leaves(full["model"].params), jax.tree.leaves(resumed["model"].params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    rows = [json.loads(l) for l in (tmp_path / "resumed" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "loss" in r] == [3, 6, 9, 12, 15, 18]
+    # The exported model loads and matches.
+    loaded, meta = gpem.load_model(tmp_path / "resumed" / "model")
+    assert meta["samples"] == 18 * 16
+    np.testing.assert_array_equal(
+        np.asarray(jax.tree.leaves(loaded.params)[0]), np.asarray(jax.tree.leaves(resumed["model"].params)[0])
+    )
+
+
+def test_nan_loss_stops_training(tmp_path):
+    c = tiny_config(tmp_path, optimizer="sgd", learning_rate=1e12, lr_schedule="constant")
+    with pytest.raises(FloatingPointError, match="loss became"):
+        training.train(c, log=lambda *a: None)
+
+
+def test_corrupt_training_checkpoint(tmp_path):
+    c = tiny_config(tmp_path, epochs=1)
+    training.train(c, log=lambda *a: None)
+    for f in (tmp_path / "checkpoints").rglob("*"):
+        if f.is_file() and f.stat().st_size > 0:
+            f.write_bytes(b"corrupt")
+    c.resume = True
+    with pytest.raises(gpem.CheckpointError, match="cannot restore"):
+        training.train(c, log=lambda *a: None)
+
+
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("batch_size", 0, "batch_size"),
+        ("learning_rate", -1.0, "learning_rate"),
+        ("learning_rate", float("nan"), "learning_rate"),
+        ("layout", "iaf99", "layout"),
+        ("optimizer", "lbfgs", "optimizer"),
+        ("log_every", 4, "log_every"),
+        ("lr_schedule", "linear", "lr_schedule"),
+    ],
+)
+def test_impossible_values_name_the_field(tmp_path, field, value, match):
+    c = tiny_config(tmp_path)
+    setattr(c, field, value)
+    with pytest.raises(ValueError, match=match):
+        training.validate_config(c)
+
+
+def test_bad_nested_values(tmp_path):
+    c = tiny_config(tmp_path)
+    c.model.head = "regress"
+    with pytest.raises(ValueError, match="model.head"):
+        training.validate_config(c)
+    c = tiny_config(tmp_path)
+    c.generator.obstacle_gap_m = (0.1, 0.05)
+    with pytest.raises(ValueError, match="obstacle_gap_m"):
+        training.validate_config(c)
+    c = tiny_config(tmp_path)
+    c.model.input_pool = 3
+    with pytest.raises(ValueError, match="input_pool"):
+        training.validate_config(c)
+
+
+def run_cli(*args):
+    return subprocess.run(
+        [sys.executable, "train.py", "--config", "configs/fast.py", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_cli_unknown_key_and_bad_value():
+    r = run_cli("--config.bogus_field=1")
+    assert r.returncode != 0 and "bogus_field" in r.stderr
+    r = run_cli("--config.batch_size=0")
+    assert r.returncode != 0 and "batch_size" in r.stderr
+
+
+def test_cli_trains_and_prints_accuracy_last(tmp_path):
+    r = run_cli(f"--config.workdir={tmp_path}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    last = r.stdout.strip().splitlines()[-1]
+    assert last.startswith("exhaustive_accuracy=")
+    acc = float(last.split("=")[1])
+    assert 0.0 <= acc <= 1.0
+    assert (tmp_path / "model.msgpack").is_file() and (tmp_path / "metrics.jsonl").is_file()
+    assert any((tmp_path / "checkpoints").iterdir())
