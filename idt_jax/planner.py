@@ -1,0 +1,513 @@
+"""Grasp planning for one segmented object (Section 4 of the paper, DESIGN.md section 7).
+
+``plan_grasp(depth, mask, method=...)`` returns a :class:`Grasp` in image coordinates:
+
+* ``idt`` (the paper): PCA of the mask pixels gives the major axis; in the rotated (object)
+  frame the box gives the free-space ratio ``r_f = (A_box - A_obj) / A_box * 100``.
+  ``r_f < 30``: the box is the object area, IAF17 -> IDT -> GPEM -> angle, grasp at the box
+  centre (branch 0). ``r_f >= 30``: the box is cut along the major axis into
+  ``s = round(N_major / N_div)`` bands; inside a band the mask pixels may fall into separate
+  pieces (the two arms of a C), and each piece is a subarea whose width is the min..max of
+  its pixels; IAF17 + GPEM on each; ``GQ(i) = d_env(i) - d_obj(i)`` (mean depth of the ring
+  minus mean depth of the subarea), times ``r = 0.9`` for the first and last band; the
+  subarea of largest GQ wins (branch 1).
+* ``maf`` (reference [10]): MAF9 tile of the mask's axis-aligned box, its own GPEM, grasp at
+  the box centre, no free-space handling (branch 2).
+* ``pca``: mask centroid, closing across the minor axis (branch 2).
+
+Then, for every method: the width is the object's extent along the closing line (mask
+pixels within half a finger pad of that line) plus clearance, capped at the stroke; when the
+object is wider than the stroke along the chosen angle, the planner takes the nearest other
+direction its tile shows free (pca: none) and otherwise returns ``valid=False`` with reason
+``too_wide``. The grasp depth is the object's top plus the insertion depth, never deeper
+than the table minus a clearance. Invalid grasps keep finite numbers and carry a reason code
+(:data:`REASONS`); nothing in here raises on bad data inside ``jit``.
+
+Everything runs on a static window of ``window_px`` around the mask's centroid (so cost does
+not grow with the image); an object that does not fit is reported (``larger_than_window``).
+Pure and jit-able; ``jax.vmap`` over objects or scenes; :func:`plan_scene` plans every id of
+a segmentation at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from idt_jax import camera as camera_lib
+from idt_jax import datagen, gpem
+from idt_jax import tiles as tiles_lib
+from idt_jax.camera import Intrinsics
+
+METHODS = ("idt", "maf", "pca")
+REASONS = (
+    "ok",
+    "empty_mask",
+    "mask_too_small",
+    "no_depth",
+    "touches_border",
+    "larger_than_window",
+    "too_wide",
+    "no_free_space",
+)
+REASON = {name: i for i, name in enumerate(REASONS)}
+BRANCH_WHOLE, BRANCH_DIVIDED, BRANCH_BASELINE = 0, 1, 2
+
+
+@struct.dataclass
+class Grasp:
+    """A planned parallel-jaw grasp in image coordinates (all fields are arrays).
+
+    Attributes:
+      u, v: grasp centre, pixels (float).
+      angle: closing direction, radians from +u towards -v, wrapped to [-pi/2, pi/2).
+      width: opening to command, metres (extent along the closing line + clearance, capped
+        at the stroke).
+      depth: depth of the finger tips along the camera axis, metres.
+      quality: GQ = d_env - d_obj of the chosen area, metres (pca: object height).
+      valid: bool.
+      branch: 0 whole box (r_f < 30), 1 divided (r_f >= 30), 2 baseline.
+      reason: index into :data:`REASONS` (0 = ok).
+      free_ratio: r_f of the object, percent.
+    """
+
+    u: jax.Array
+    v: jax.Array
+    angle: jax.Array
+    width: jax.Array
+    depth: jax.Array
+    quality: jax.Array
+    valid: jax.Array
+    branch: jax.Array
+    reason: jax.Array
+    free_ratio: jax.Array
+
+    def reason_name(self) -> str | list:
+        """The reason code(s) as names."""
+        r = np.asarray(self.reason)
+        return REASONS[int(r)] if r.ndim == 0 else [REASONS[int(x)] for x in r.ravel()]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """Planner and gripper parameters. Pixel quantities are for ``intrinsics``' resolution;
+    :meth:`for_camera` rescales them for another camera.
+
+    Attributes:
+      intrinsics: the camera (default RealSense D435 colour, 640 x 480, fx = fy = 615).
+      n_div_px: subarea height N_div, pixels (the paper's 30 at 640 x 480).
+      free_ratio_threshold: r_f (percent) from which the object is divided (30).
+      edge_discount: r, GQ factor of the first and last subarea (0.9).
+      max_subareas: static maximum of bands s.
+      pieces_per_band: static maximum of separate mask pieces kept per band (largest first).
+      piece_gap_px: bin width, pixels, of the piece search; gaps of about 2 bins split pieces.
+      margin_m: context margin around the object area (the finger landing zone: pad
+        thickness + clearance), metres; converted to pixels at the object's depth.
+      gripper_stroke_m, finger_width_m, finger_thickness_m, finger_length_m: the
+        gripper (Robotiq 2F-85-like: 85 mm stroke, 22 mm pads).
+      width_clearance_m: added to the object's extent to get the opening.
+      insertion_m: how far below the object's top the finger tips go.
+      table_clearance_m: finger tips stay this far above the table.
+      obstacle_threshold_m: a ring area this much shallower than free space is an obstacle
+        (half of the generator's smallest gap).
+      min_mask_px: smaller masks are rejected (``mask_too_small``).
+      window_px: side of the static window the planner works in.
+      background_quantile: quantile of the valid depths taken as the table depth.
+    """
+
+    intrinsics: Intrinsics = Intrinsics()
+    n_div_px: float = 30.0
+    free_ratio_threshold: float = 30.0
+    edge_discount: float = 0.9
+    max_subareas: int = 10
+    pieces_per_band: int = 2
+    piece_gap_px: float = 3.0
+    margin_m: float = 0.02
+    gripper_stroke_m: float = 0.085
+    finger_width_m: float = 0.022
+    finger_thickness_m: float = 0.009
+    finger_length_m: float = 0.045
+    width_clearance_m: float = 0.01
+    insertion_m: float = 0.025
+    table_clearance_m: float = 0.005
+    obstacle_threshold_m: float = 0.025
+    min_mask_px: int = 20
+    window_px: int = 256
+    background_quantile: float = 0.9
+
+    def __post_init__(self):
+        positive = ("n_div_px", "piece_gap_px", "margin_m", "gripper_stroke_m", "finger_width_m", "window_px")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.edge_discount <= 1:
+            raise ValueError(f"PlannerConfig.edge_discount must be in [0, 1], got {self.edge_discount}")
+        if not 0 <= self.free_ratio_threshold <= 100:
+            raise ValueError(f"PlannerConfig.free_ratio_threshold must be in [0, 100], got {self.free_ratio_threshold}")
+        if self.max_subareas < 1 or self.pieces_per_band < 1:
+            raise ValueError("PlannerConfig.max_subareas and pieces_per_band must be >= 1")
+        if not 0 < self.background_quantile <= 1:
+            raise ValueError("PlannerConfig.background_quantile must be in (0, 1]")
+
+    def for_camera(self, intrinsics: Intrinsics) -> "PlannerConfig":
+        """This config for another camera: pixel quantities scale with fx / 615 (the paper's
+        N_div = 30 px at 640 x 480)."""
+        s = intrinsics.fx / self.intrinsics.fx
+        return dataclasses.replace(
+            self,
+            intrinsics=intrinsics,
+            n_div_px=self.n_div_px * s,
+            piece_gap_px=max(1.0, self.piece_gap_px * s),
+            min_mask_px=max(4, int(round(self.min_mask_px * s * s))),
+            window_px=max(32, int(round(self.window_px * s))),
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# Public API
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped(layout_name: str) -> gpem.GPEM:
+    return gpem.load_pretrained(layout_name)
+
+
+def default_params(method: str):
+    """The shipped GPEM a method uses (None for pca)."""
+    _check_method(method)
+    return {"idt": lambda: _shipped("iaf17"), "maf": lambda: _shipped("maf9"), "pca": lambda: None}[method]()
+
+
+def _check_method(method):
+    if method not in METHODS:
+        raise ValueError(f"unknown grasp method {method!r}; known: {METHODS}")
+
+
+def _check_images(depth, mask_or_seg, what):
+    if jnp.ndim(depth) != 2:
+        raise ValueError(f"depth must be (H, W) metres, got shape {jnp.shape(depth)}")
+    if jnp.shape(mask_or_seg) != jnp.shape(depth):
+        raise ValueError(f"{what} shape {jnp.shape(mask_or_seg)} differs from depth shape {jnp.shape(depth)}")
+
+
+def plan_grasp(depth, mask, *, method="idt", params=None, config=PlannerConfig(), background=None) -> Grasp:
+    """Plans one grasp for one object.
+
+    Args:
+      depth: (H, W) float metres (NumPy or JAX), 0 / NaN = no reading.
+      mask: (H, W) bool, the object's pixels.
+      method: ``idt``, ``maf`` or ``pca``.
+      params: a :class:`idt_jax.gpem.GPEM` for the method's layout; None = the shipped one.
+      config: :class:`PlannerConfig` for this camera.
+      background: () table depth, metres; None = estimated from ``depth``.
+    """
+    _check_method(method)
+    _check_images(depth, mask, "mask")
+    if params is None:
+        params = default_params(method)
+    if background is None:
+        background = estimate_background(depth, config)
+    return _plan_jit(jnp.asarray(depth, jnp.float32), jnp.asarray(mask, bool), params, background, method, config)
+
+
+def plan_scene(depth, segmentation, *, method="idt", params=None, config=PlannerConfig(), max_objects=8) -> Grasp:
+    """Plans a grasp for every object id 1..max_objects of a segmentation (0 = background).
+
+    Returns a Grasp whose fields have a leading axis of ``max_objects``: entry i is object
+    id ``i + 1`` (``reason == empty_mask`` where that id is absent).
+    """
+    _check_method(method)
+    _check_images(depth, segmentation, "segmentation")
+    if params is None:
+        params = default_params(method)
+    return _plan_scene_jit(
+        jnp.asarray(depth, jnp.float32), jnp.asarray(segmentation, jnp.int32), params, method, config, max_objects
+    )
+
+
+def estimate_background(depth, config=PlannerConfig()):
+    """Table depth: a high quantile of the valid depths (every 2nd pixel), metres; 0 if none."""
+    d = jnp.asarray(depth, jnp.float32)[::2, ::2].reshape(-1)
+    ok = tiles_lib.valid_depth(d)
+    q = jnp.nanquantile(jnp.where(ok, d, jnp.nan), config.background_quantile)
+    return jnp.where(jnp.any(ok), q, 0.0)
+
+
+@functools.partial(jax.jit, static_argnames=("method", "config"))
+def _plan_jit(depth, mask, params, background, method, config):
+    return _plan(depth, mask, params, background, method, config)
+
+
+@functools.partial(jax.jit, static_argnames=("method", "config", "max_objects"))
+def _plan_scene_jit(depth, segmentation, params, method, config, max_objects):
+    background = estimate_background(depth, config)
+    ids = jnp.arange(1, max_objects + 1)
+    return jax.vmap(lambda i: _plan(depth, segmentation == i, params, background, method, config))(ids)
+
+
+# ---------------------------------------------------------------------------------------
+# The planner
+
+
+def _frame_axes(rotation):
+    """Image-plane (u, v) unit vectors of the object frame's x and y axes."""
+    c, s = jnp.cos(rotation), jnp.sin(rotation)
+    return jnp.stack([c, -s]), jnp.stack([s, c])
+
+
+def _to_image(center, xy, rotation):
+    ex, ey = _frame_axes(rotation)
+    return center + xy[0] * ex + xy[1] * ey
+
+
+def _masked_min_max(values, mask):
+    big = jnp.float32(1e9)
+    return jnp.min(jnp.where(mask, values, big)), jnp.max(jnp.where(mask, values, -big))
+
+
+def _pca_rotation(us, vs, mask, n):
+    """Mask centroid (u, v) and the rotation whose frame x axis is the minor axis."""
+    w = mask.astype(jnp.float32)
+    nn = jnp.maximum(n, 1).astype(jnp.float32)
+    cu, cv = jnp.sum(w * us) / nn, jnp.sum(w * vs) / nn
+    du, dv = us - cu, vs - cv
+    cov = jnp.array(
+        [[jnp.sum(w * du * du), jnp.sum(w * du * dv)], [jnp.sum(w * du * dv), jnp.sum(w * dv * dv)]]
+    ) / nn
+    # Closed-form major axis of a 2x2 symmetric matrix (stable for equal eigenvalues).
+    major_uv = 0.5 * jnp.arctan2(2 * cov[0, 1], cov[0, 0] - cov[1, 1])  # angle in (u, v) axes
+    major = -major_uv  # image convention: from +u towards -v
+    return jnp.stack([cu, cv]), major - jnp.pi / 2
+
+
+def _ring_stats(tile: tiles_lib.Tile, layout):
+    """Mean ring depth over valid ring areas (d_env) and the object-area depth (d_obj)."""
+    ring = jnp.asarray(layout.ring_area)
+    rv = tile.valid[ring]
+    d_env = jnp.sum(jnp.where(rv, tile.area_depth[ring], 0.0)) / jnp.maximum(jnp.sum(rv), 1)
+    return d_env, tile.area_depth[layout.object_area]
+
+
+def _free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
+    """(P,) bool: classes whose two ring cells read as free in this tile."""
+    ring_vals = (tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference) / tiles_lib.DEPTH_SCALE_M
+    free = ring_vals > -threshold_m / tiles_lib.DEPTH_SCALE_M
+    p = layout.n_pairs
+    pair_free = free[:p] & free[p:]
+    cls = datagen.class_of_pair(layout)
+    return jnp.zeros(p, bool).at[jnp.asarray(cls)].set(pair_free)
+
+
+def _strip_extent(us, vs, mask, center, angle, half_width_px):
+    """Extent (pixels) of mask pixels along the line through ``center`` at image ``angle``,
+    counting pixels within ``half_width_px`` of that line (the finger pads' footprint)."""
+    d = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
+    du, dv = us - center[0], vs - center[1]
+    along = du * d[0] + dv * d[1]
+    across = -du * d[1] + dv * d[0]
+    sel = mask & (jnp.abs(across) <= half_width_px)
+    lo, hi = _masked_min_max(along, sel)
+    return jnp.where(jnp.any(sel), hi - lo + 1.0, 0.0)
+
+
+def _divided_candidates(x, y, mask, box, config, s):
+    """Subareas of the divided branch: bands along the major axis, pieces within a band.
+
+    Returns per candidate (C = max_subareas * pieces_per_band): centre (C, 2) and half
+    extents (C, 2) in the object frame, band index (C,), validity (C,), and the (C, H, W)
+    membership of mask pixels (for the grasp point's depth).
+    """
+    xmin, xmax, ymin, ymax = box
+    s_max, k = config.max_subareas, config.pieces_per_band
+    length = ymax - ymin + 1.0
+    band_h = length / s
+    band = jnp.clip(jnp.floor((y - (ymin - 0.5)) / band_h), 0, s - 1).astype(jnp.int32)
+    gap = config.piece_gap_px
+    n_bins = int(np.ceil(1.5 * config.window_px / gap)) + 2
+    bin_ = jnp.clip(jnp.floor((x - (xmin - 0.5)) / gap), 0, n_bins - 1).astype(jnp.int32)
+    flat = jnp.where(mask, band * n_bins + bin_, s_max * n_bins).reshape(-1)
+    occ = jax.ops.segment_sum(jnp.ones_like(flat), flat, num_segments=s_max * n_bins + 1)[:-1]
+    occ = occ.reshape(s_max, n_bins) > 0
+    start = occ & ~jnp.pad(occ, ((0, 0), (1, 0)))[:, :-1]
+    run_of_bin = jnp.where(occ, jnp.cumsum(start, axis=1) - 1, -1)  # (S, B)
+    max_runs = n_bins // 2 + 1
+    pix_run = run_of_bin[band, bin_]  # (H, W)
+    seg = jnp.where(mask & (pix_run >= 0), band * max_runs + pix_run, s_max * max_runs).reshape(-1)
+    run_count = jax.ops.segment_sum(jnp.ones_like(seg), seg, num_segments=s_max * max_runs + 1)[:-1]
+    run_count = run_count.reshape(s_max, max_runs)
+    top_count, top_run = jax.lax.top_k(run_count, k)  # (S, K), largest pieces first
+    # Candidate id of every mask pixel (or C when it is in no kept piece).
+    match = (pix_run[..., None] == top_run[band]) & (top_count[band] > 0) & mask[..., None]  # (H, W, K)
+    piece = jnp.argmax(match, axis=-1)
+    cand = jnp.where(jnp.any(match, -1), band * k + piece, s_max * k)
+    member = cand[None] == jnp.arange(s_max * k)[:, None, None]  # (C, H, W)
+    big = jnp.float32(1e9)
+    cx_min = jnp.min(jnp.where(member, x[None], big), axis=(1, 2))
+    cx_max = jnp.max(jnp.where(member, x[None], -big), axis=(1, 2))
+    band_of = jnp.arange(s_max * k) // k
+    valid = (top_count.reshape(-1) > 0) & (band_of < s)
+    y_lo = ymin - 0.5 + band_of * band_h
+    center = jnp.stack([(cx_min + cx_max) / 2, y_lo + band_h / 2], -1)
+    half = jnp.stack([(cx_max - cx_min + 1.0) / 2, jnp.broadcast_to(band_h / 2, cx_min.shape)], -1)
+    center = jnp.where(valid[:, None], center, 0.0)
+    half = jnp.where(valid[:, None], half, 1.0)
+    return center, half, band_of, valid, member
+
+
+def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Grasp:
+    h, w = depth.shape
+    k = config.intrinsics
+    mask = mask.astype(bool)
+    ok_depth = tiles_lib.valid_depth(depth)
+    n = jnp.sum(mask)
+    n_depth = jnp.sum(mask & ok_depth)
+    touches_border = jnp.any(mask[0]) | jnp.any(mask[-1]) | jnp.any(mask[:, 0]) | jnp.any(mask[:, -1])
+
+    # Static window around the centroid.
+    wh, ww = min(config.window_px, h), min(config.window_px, w)
+    vv, uu = jnp.meshgrid(jnp.arange(h, dtype=jnp.float32), jnp.arange(w, dtype=jnp.float32), indexing="ij")
+    nn = jnp.maximum(n, 1)
+    cu_full, cv_full = jnp.sum(uu * mask) / nn, jnp.sum(vv * mask) / nn
+    top = jnp.clip(jnp.round(cv_full).astype(jnp.int32) - wh // 2, 0, h - wh)
+    left = jnp.clip(jnp.round(cu_full).astype(jnp.int32) - ww // 2, 0, w - ww)
+    d_w = jax.lax.dynamic_slice(depth, (top, left), (wh, ww))
+    m_w = jax.lax.dynamic_slice(mask, (top, left), (wh, ww))
+    ok_w = tiles_lib.valid_depth(d_w)
+    offset = jnp.stack([left, top]).astype(jnp.float32)
+    larger_than_window = jnp.sum(m_w) < n
+    vs, us = jnp.meshgrid(jnp.arange(wh, dtype=jnp.float32), jnp.arange(ww, dtype=jnp.float32), indexing="ij")
+
+    # PCA and the box in the object frame.
+    centroid, phi = _pca_rotation(us, vs, m_w, n)
+    x, y = tiles_lib.object_frame_coords((wh, ww), tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
+    xmin, xmax = _masked_min_max(x, m_w)
+    ymin, ymax = _masked_min_max(y, m_w)
+    box_w, box_l = xmax - xmin + 1.0, ymax - ymin + 1.0
+    a_box = jnp.maximum(box_w * box_l, 1.0)
+    free_ratio = jnp.clip((a_box - n) / a_box * 100.0, 0.0, 100.0)
+    box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
+
+    d_obj_mean = jnp.sum(jnp.where(m_w & ok_w, d_w, 0.0)) / jnp.maximum(jnp.sum(m_w & ok_w), 1)
+    d_obj_mean = jnp.where(n_depth > 0, d_obj_mean, jnp.maximum(background, 0.5))
+    px_per_m = k.fx / d_obj_mean
+    margin_px = config.margin_m * px_per_m
+    half_pad_px = 0.5 * config.finger_width_m * px_per_m
+
+    layout = tiles_lib.IAF17 if method == "idt" else tiles_lib.MAF9
+    branch = jnp.int32(BRANCH_BASELINE)
+    tile_reference = background
+    chosen_member = m_w
+    free_classes = None
+    class_angles = None
+
+    if method == "pca":
+        center, angle_obj, rot = centroid, jnp.float32(0.0), phi
+        quality = background - d_obj_mean
+    elif method == "maf":
+        umin, umax = _masked_min_max(us, m_w)
+        vmin, vmax = _masked_min_max(vs, m_w)
+        area = tiles_lib.ObjectArea(
+            jnp.stack([(umin + umax) / 2, (vmin + vmax) / 2]),
+            jnp.stack([(umax - umin + 1) / 2, (vmax - vmin + 1) / 2]),
+            jnp.float32(0.0),
+        )
+        tile = tiles_lib.make_tile(d_w, area, margin_px, layout)
+        angle_obj = gpem.predict_angle(model, tile.image[None])[0]
+        center, rot = area.center, jnp.float32(0.0)
+        d_env, d_obj = _ring_stats(tile, layout)
+        quality, tile_reference = d_env - d_obj, tile.reference
+        free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
+    else:  # idt
+        whole_area = tiles_lib.ObjectArea(box_center, jnp.stack([box_w / 2, box_l / 2]), phi)
+        s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
+        c_xy, c_half, c_band, c_valid, c_member = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s)
+        c_center = jax.vmap(lambda p: _to_image(centroid, p, phi))(c_xy)
+        areas = tiles_lib.ObjectArea(
+            jnp.concatenate([whole_area.center[None], c_center]),
+            jnp.concatenate([whole_area.half_extent[None], c_half]),
+            jnp.full((c_center.shape[0] + 1,), phi),
+        )
+        all_tiles = jax.vmap(lambda a: tiles_lib.make_tile(d_w, a, margin_px, layout))(areas)
+        angles = gpem.predict_angle(model, all_tiles.image)
+        d_env, d_obj = jax.vmap(lambda t: _ring_stats(t, layout))(all_tiles)
+        gq = d_env - d_obj
+        edge = (c_band == 0) | (c_band == s - 1)
+        c_gq = jnp.where(edge, config.edge_discount, 1.0) * gq[1:]
+        c_gq = jnp.where(c_valid & jnp.isfinite(c_gq), c_gq, -jnp.inf)
+        best = jnp.argmax(c_gq)
+        divided = (free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
+        pick = jnp.where(divided, best + 1, 0)
+        tile = jax.tree.map(lambda a: a[pick], all_tiles)
+        center, angle_obj, rot = areas.center[pick], angles[pick], phi
+        quality = jnp.where(divided, c_gq[best], gq[0])
+        tile_reference = tile.reference
+        chosen_member = jnp.where(divided, c_member[best], m_w)
+        branch = jnp.where(divided, BRANCH_DIVIDED, BRANCH_WHOLE).astype(jnp.int32)
+        free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
+
+    # Angle, with a fallback to another free direction when the object is too wide.
+    angle = camera_lib.wrap_half_pi(angle_obj + rot)
+    top_depth = jnp.min(jnp.where(chosen_member & ok_w, d_w, jnp.inf))
+    top_depth = jnp.where(jnp.isfinite(top_depth), top_depth, d_obj_mean)
+    m_per_px = top_depth / k.fx
+    stroke_px = config.gripper_stroke_m / m_per_px
+    if class_angles is None:
+        candidates = angle[None]
+        allowed = jnp.ones(1, bool)
+    else:
+        cls = jnp.asarray(datagen.class_angles_rad(class_angles))
+        candidates = jnp.concatenate([angle[None], camera_lib.wrap_half_pi(cls + rot)])
+        allowed = jnp.concatenate([jnp.ones(1, bool), free_classes])
+    extents = jax.vmap(lambda a: _strip_extent(us, vs, m_w, center, a, half_pad_px))(candidates)
+    fits = allowed & (extents < stroke_px)
+    turn = jnp.abs(camera_lib.wrap_half_pi(candidates - angle))
+    choice = jnp.argmin(jnp.where(fits, turn, jnp.inf))
+    angle = candidates[choice]
+    extent_m = extents[choice] * m_per_px
+    width = jnp.minimum(extent_m + config.width_clearance_m, config.gripper_stroke_m)
+    grasp_depth = jnp.minimum(top_depth + config.insertion_m, background - config.table_clearance_m)
+    grasp_depth = jnp.where(background > 0, grasp_depth, top_depth + config.insertion_m)
+
+    no_free = (background - tile_reference) > config.obstacle_threshold_m
+    no_free = no_free & (method != "pca")
+    reason = jnp.select(
+        [
+            n == 0,
+            n < config.min_mask_px,
+            n_depth == 0,
+            touches_border,
+            larger_than_window,
+            ~jnp.any(fits),
+            no_free,
+        ],
+        [REASON[r] for r in REASONS[1:]],
+        REASON["ok"],
+    ).astype(jnp.int32)
+    valid = reason == REASON["ok"]
+
+    def finite(a, fill=0.0):
+        return jnp.where(jnp.isfinite(a), a, fill).astype(jnp.float32)
+
+    uv = center + offset
+    return Grasp(
+        u=finite(uv[0]),
+        v=finite(uv[1]),
+        angle=finite(angle),
+        width=finite(width),
+        depth=finite(grasp_depth),
+        quality=finite(jnp.where(valid, quality, 0.0)),
+        valid=valid,
+        branch=branch,
+        reason=reason,
+        free_ratio=finite(free_ratio),
+    )
+
+
+def grasp_pose(grasp: Grasp, config: PlannerConfig, T_world_camera) -> camera_lib.GripperPose:
+    """World-frame top-down gripper pose of a planned grasp (see :mod:`idt_jax.camera`)."""
+    return camera_lib.grasp_to_world(grasp.u, grasp.v, grasp.angle, grasp.depth, config.intrinsics, T_world_camera)
