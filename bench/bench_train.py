@@ -49,7 +49,8 @@ def numpy_generate(rng, n, layout=tiles.IAF17, cfg=datagen.GeneratorConfig()):
     gap = rng.uniform(*cfg.obstacle_gap_m, (n, layout.n_ring))
     height = rng.uniform(*cfg.object_height_m, n)
     depth = np.zeros((n, layout.n_areas), np.float32)
-    depth[:, layout.ring_area] = bg - obstacle * gap
+    jitter = rng.uniform(0, cfg.free_jitter_m, (n, layout.n_ring))
+    depth[:, layout.ring_area] = bg - np.where(obstacle, gap, jitter)
     depth[:, layout.object_area] = bg[:, 0] - height
     ref = depth[:, layout.ring_area].max(1, keepdims=True)
     values = (depth - ref) / tiles.DEPTH_SCALE_M

@@ -18,8 +18,8 @@ minor axis, 90 = along the major axis).
 Sampling sets the angle first, as the paper does: the class is drawn uniformly, then a
 pattern uniformly among those whose label is that class (an index into a per-class table of
 the exhaustive labelled set, so no rejection loop). Depths are then drawn in metres: a
-background (free-space) level, obstacles 50-100 mm shallower per cell, and an object of
-random height; the tile is normalised exactly as the planner normalises a real one
+background (free-space) level, obstacles 50-100 mm shallower than it per cell, free cells
+within ``free_jitter_m`` (15 mm) of it, and an object of random height; the tile is normalised exactly as the planner normalises a real one
 (:func:`idt_jax.tiles.normalise_areas`).
 """
 
@@ -45,17 +45,26 @@ class GeneratorConfig:
       obstacle_gap_m: how much shallower an obstacle cell is than free space (the paper's
         50-100), drawn per cell.
       object_height_m: object top above free space.
+      free_jitter_m: each free cell is up to this much shallower than the background
+        (uniform, per cell). A real tile's free cells are never exactly equal (a sliver of a
+        neighbour, a tilted table, sensor noise); without this the GPEM sees such tiles as
+        out of distribution. 0 gives the paper's exact two-level tiles.
     """
 
     background_m: tuple[float, float] = (0.40, 0.90)
     obstacle_gap_m: tuple[float, float] = (0.05, 0.10)
     object_height_m: tuple[float, float] = (0.01, 0.15)
+    free_jitter_m: float = 0.015
 
     def __post_init__(self):
         for name in ("background_m", "obstacle_gap_m", "object_height_m"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= hi):
                 raise ValueError(f"GeneratorConfig.{name} must satisfy 0 < low <= high, got {(lo, hi)}")
+        if not 0 <= self.free_jitter_m < self.obstacle_gap_m[0]:
+            raise ValueError(
+                f"GeneratorConfig.free_jitter_m must be in [0, obstacle_gap_m[0]), got {self.free_jitter_m}"
+            )
         if self.object_height_m[1] >= self.background_m[0] or self.obstacle_gap_m[1] >= self.background_m[0]:
             raise ValueError("GeneratorConfig: heights must stay below the nearest background depth")
 
@@ -147,7 +156,7 @@ def _class_table(layout: TileLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def area_depths_of_patterns(key, patterns, layout: TileLayout, config: GeneratorConfig = GeneratorConfig()):
     """Random area depths (metres) for given obstacle patterns: (N,) -> (N, A)."""
     n = patterns.shape[0]
-    k_bg, k_gap, k_obj = jax.random.split(key, 3)
+    k_bg, k_gap, k_obj, k_jit = jax.random.split(key, 4)
     background = jax.random.uniform(k_bg, (n, 1), minval=config.background_m[0], maxval=config.background_m[1])
     gap = jax.random.uniform(
         k_gap, (n, layout.n_ring), minval=config.obstacle_gap_m[0], maxval=config.obstacle_gap_m[1]
@@ -155,7 +164,8 @@ def area_depths_of_patterns(key, patterns, layout: TileLayout, config: Generator
     height = jax.random.uniform(
         k_obj, (n,), minval=config.object_height_m[0], maxval=config.object_height_m[1]
     )
-    ring = background - jnp.where(pattern_bits(patterns, layout), gap, 0.0)
+    jitter = jax.random.uniform(k_jit, (n, layout.n_ring), maxval=config.free_jitter_m)
+    ring = background - jnp.where(pattern_bits(patterns, layout), gap, jitter)
     depth = jnp.zeros((n, layout.n_areas), jnp.float32)
     depth = depth.at[:, jnp.asarray(layout.ring_area)].set(ring)
     return depth.at[:, layout.object_area].set(background[:, 0] - height)

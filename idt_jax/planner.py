@@ -117,6 +117,8 @@ class PlannerConfig:
         (half of the generator's smallest gap).
       min_mask_px: smaller masks are rejected (``mask_too_small``).
       window_px: side of the static window the planner works in.
+      subarea_window_px: side of the window around each subarea in which its tile is
+        computed (a subarea's tile reaches only a margin beyond its band).
       background_quantile: quantile of the valid depths taken as the table depth.
     """
 
@@ -138,6 +140,7 @@ class PlannerConfig:
     obstacle_threshold_m: float = 0.025
     min_mask_px: int = 20
     window_px: int = 256
+    subarea_window_px: int = 128
     background_quantile: float = 0.9
 
     def __post_init__(self):
@@ -165,6 +168,7 @@ class PlannerConfig:
             piece_gap_px=max(1.0, self.piece_gap_px * s),
             min_mask_px=max(4, int(round(self.min_mask_px * s * s))),
             window_px=max(32, int(round(self.window_px * s))),
+            subarea_window_px=max(16, int(round(self.subarea_window_px * s))),
         )
 
 
@@ -174,7 +178,8 @@ class PlannerConfig:
 
 @functools.lru_cache(maxsize=None)
 def _shipped(layout_name: str) -> gpem.GPEM:
-    return gpem.load_pretrained(layout_name)
+    with jax.ensure_compile_time_eval():  # may first be called while tracing; cache concrete arrays
+        return gpem.load_pretrained(layout_name)
 
 
 def default_params(method: str):
@@ -231,8 +236,8 @@ def plan_scene(depth, segmentation, *, method="idt", params=None, config=Planner
 
 
 def estimate_background(depth, config=PlannerConfig()):
-    """Table depth: a high quantile of the valid depths (every 2nd pixel), metres; 0 if none."""
-    d = jnp.asarray(depth, jnp.float32)[::2, ::2].reshape(-1)
+    """Table depth: a high quantile of the valid depths (every 4th pixel), metres; 0 if none."""
+    d = jnp.asarray(depth, jnp.float32)[::4, ::4].reshape(-1)
     ok = tiles_lib.valid_depth(d)
     q = jnp.nanquantile(jnp.where(ok, d, jnp.nan), config.background_quantile)
     return jnp.where(jnp.any(ok), q, 0.0)
@@ -285,6 +290,56 @@ def _pca_rotation(us, vs, mask, n):
     return jnp.stack([cu, cv]), major - jnp.pi / 2
 
 
+@struct.dataclass
+class MaskGeometry:
+    """PCA frame and box of a mask (pixels unless stated).
+
+    Attributes:
+      centroid: (2,) mask centroid (u, v).
+      rotation: () image angle of the minor axis (the object frame's x axis), radians;
+        the major axis is at ``rotation + pi/2``.
+      box: (4,) xmin, xmax, ymin, ymax of mask pixel centres in the object frame.
+      box_center: (2,) image (u, v) of the box centre.
+      free_ratio: () r_f = (A_box - A_obj) / A_box * 100, A_box counting whole pixels.
+      x, y: (H, W) object-frame coordinates of every pixel.
+    """
+
+    centroid: jax.Array
+    rotation: jax.Array
+    box: jax.Array
+    box_center: jax.Array
+    free_ratio: jax.Array
+    x: jax.Array
+    y: jax.Array
+
+
+def _mask_geometry(us, vs, mask, n) -> MaskGeometry:
+    centroid, phi = _pca_rotation(us, vs, mask, n)
+    x, y = tiles_lib.object_frame_coords(mask.shape, tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
+    xmin, xmax = _masked_min_max(x, mask)
+    ymin, ymax = _masked_min_max(y, mask)
+    a_box = jnp.maximum((xmax - xmin + 1.0) * (ymax - ymin + 1.0), 1.0)
+    free_ratio = jnp.clip((a_box - n) / a_box * 100.0, 0.0, 100.0)
+    box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
+    return MaskGeometry(centroid, phi, jnp.stack([xmin, xmax, ymin, ymax]), box_center, free_ratio, x, y)
+
+
+def mask_geometry(mask) -> MaskGeometry:
+    """PCA major axis, rotated box and free-space ratio of an (H, W) bool mask."""
+    mask = jnp.asarray(mask, bool)
+    vs, us = jnp.meshgrid(
+        jnp.arange(mask.shape[0], dtype=jnp.float32), jnp.arange(mask.shape[1], dtype=jnp.float32), indexing="ij"
+    )
+    return _mask_geometry(us, vs, mask, jnp.sum(mask))
+
+
+def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
+    """The paper's GQ (eq. 4-5): ``d_env - d_obj``, times ``edge_discount`` for the first and
+    last band. All arrays broadcast; metres."""
+    edge = (band == 0) | (band == n_bands - 1)
+    return jnp.where(edge, edge_discount, 1.0) * (d_env - d_obj)
+
+
 def _ring_stats(tile: tiles_lib.Tile, layout):
     """Mean ring depth over valid ring areas (d_env) and the object-area depth (d_obj)."""
     ring = jnp.asarray(layout.ring_area)
@@ -319,8 +374,8 @@ def _divided_candidates(x, y, mask, box, config, s):
     """Subareas of the divided branch: bands along the major axis, pieces within a band.
 
     Returns per candidate (C = max_subareas * pieces_per_band): centre (C, 2) and half
-    extents (C, 2) in the object frame, band index (C,), validity (C,), and the (C, H, W)
-    membership of mask pixels (for the grasp point's depth).
+    extents (C, 2) in the object frame, band index (C,), validity (C,), and the (H, W)
+    candidate id of every pixel (C for pixels in none).
     """
     xmin, xmax, ymin, ymax = box
     s_max, k = config.max_subareas, config.pieces_per_band
@@ -341,14 +396,14 @@ def _divided_candidates(x, y, mask, box, config, s):
     run_count = jax.ops.segment_sum(jnp.ones_like(seg), seg, num_segments=s_max * max_runs + 1)[:-1]
     run_count = run_count.reshape(s_max, max_runs)
     top_count, top_run = jax.lax.top_k(run_count, k)  # (S, K), largest pieces first
-    # Candidate id of every mask pixel (or C when it is in no kept piece).
+    # Candidate id of every mask pixel (C when it is in no kept piece).
     match = (pix_run[..., None] == top_run[band]) & (top_count[band] > 0) & mask[..., None]  # (H, W, K)
     piece = jnp.argmax(match, axis=-1)
-    cand = jnp.where(jnp.any(match, -1), band * k + piece, s_max * k)
-    member = cand[None] == jnp.arange(s_max * k)[:, None, None]  # (C, H, W)
-    big = jnp.float32(1e9)
-    cx_min = jnp.min(jnp.where(member, x[None], big), axis=(1, 2))
-    cx_max = jnp.max(jnp.where(member, x[None], -big), axis=(1, 2))
+    n_cand = s_max * k
+    cand = jnp.where(jnp.any(match, -1), band * k + piece, n_cand)
+    flat_cand, flat_x = cand.reshape(-1), x.reshape(-1)
+    cx_min = jax.ops.segment_min(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
+    cx_max = jax.ops.segment_max(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
     band_of = jnp.arange(s_max * k) // k
     valid = (top_count.reshape(-1) > 0) & (band_of < s)
     y_lo = ymin - 0.5 + band_of * band_h
@@ -356,7 +411,7 @@ def _divided_candidates(x, y, mask, box, config, s):
     half = jnp.stack([(cx_max - cx_min + 1.0) / 2, jnp.broadcast_to(band_h / 2, cx_min.shape)], -1)
     center = jnp.where(valid[:, None], center, 0.0)
     half = jnp.where(valid[:, None], half, 1.0)
-    return center, half, band_of, valid, member
+    return center, half, band_of, valid, cand
 
 
 def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Grasp:
@@ -382,15 +437,10 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     larger_than_window = jnp.sum(m_w) < n
     vs, us = jnp.meshgrid(jnp.arange(wh, dtype=jnp.float32), jnp.arange(ww, dtype=jnp.float32), indexing="ij")
 
-    # PCA and the box in the object frame.
-    centroid, phi = _pca_rotation(us, vs, m_w, n)
-    x, y = tiles_lib.object_frame_coords((wh, ww), tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
-    xmin, xmax = _masked_min_max(x, m_w)
-    ymin, ymax = _masked_min_max(y, m_w)
+    geo = _mask_geometry(us, vs, m_w, n)
+    centroid, phi, x, y, free_ratio, box_center = geo.centroid, geo.rotation, geo.x, geo.y, geo.free_ratio, geo.box_center
+    xmin, xmax, ymin, ymax = geo.box
     box_w, box_l = xmax - xmin + 1.0, ymax - ymin + 1.0
-    a_box = jnp.maximum(box_w * box_l, 1.0)
-    free_ratio = jnp.clip((a_box - n) / a_box * 100.0, 0.0, 100.0)
-    box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
 
     d_obj_mean = jnp.sum(jnp.where(m_w & ok_w, d_w, 0.0)) / jnp.maximum(jnp.sum(m_w & ok_w), 1)
     d_obj_mean = jnp.where(n_depth > 0, d_obj_mean, jnp.maximum(background, 0.5))
@@ -425,19 +475,30 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     else:  # idt
         whole_area = tiles_lib.ObjectArea(box_center, jnp.stack([box_w / 2, box_l / 2]), phi)
         s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
-        c_xy, c_half, c_band, c_valid, c_member = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s)
+        c_xy, c_half, c_band, c_valid, c_of_pixel = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s)
         c_center = jax.vmap(lambda p: _to_image(centroid, p, phi))(c_xy)
         areas = tiles_lib.ObjectArea(
             jnp.concatenate([whole_area.center[None], c_center]),
             jnp.concatenate([whole_area.half_extent[None], c_half]),
             jnp.full((c_center.shape[0] + 1,), phi),
         )
-        all_tiles = jax.vmap(lambda a: tiles_lib.make_tile(d_w, a, margin_px, layout))(areas)
+        whole_tile = tiles_lib.make_tile(d_w, whole_area, margin_px, layout)
+        sub = min(config.subarea_window_px, wh, ww)
+
+        def subarea_tile(center, half):
+            # Only a margin beyond the band matters: cut a smaller window around it.
+            t0 = jnp.clip(jnp.round(center[1]).astype(jnp.int32) - sub // 2, 0, wh - sub)
+            l0 = jnp.clip(jnp.round(center[0]).astype(jnp.int32) - sub // 2, 0, ww - sub)
+            crop = jax.lax.dynamic_slice(d_w, (t0, l0), (sub, sub))
+            shift = jnp.stack([l0, t0]).astype(jnp.float32)
+            return tiles_lib.make_tile(crop, tiles_lib.ObjectArea(center - shift, half, phi), margin_px, layout)
+
+        sub_tiles = jax.vmap(subarea_tile)(c_center, c_half)
+        all_tiles = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), whole_tile, sub_tiles)
         angles = gpem.predict_angle(model, all_tiles.image)
         d_env, d_obj = jax.vmap(lambda t: _ring_stats(t, layout))(all_tiles)
         gq = d_env - d_obj
-        edge = (c_band == 0) | (c_band == s - 1)
-        c_gq = jnp.where(edge, config.edge_discount, 1.0) * gq[1:]
+        c_gq = grasp_quality(d_env[1:], d_obj[1:], c_band, s, config.edge_discount)
         c_gq = jnp.where(c_valid & jnp.isfinite(c_gq), c_gq, -jnp.inf)
         best = jnp.argmax(c_gq)
         divided = (free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
@@ -446,7 +507,7 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         center, angle_obj, rot = areas.center[pick], angles[pick], phi
         quality = jnp.where(divided, c_gq[best], gq[0])
         tile_reference = tile.reference
-        chosen_member = jnp.where(divided, c_member[best], m_w)
+        chosen_member = jnp.where(divided, c_of_pixel == best, m_w)
         branch = jnp.where(divided, BRANCH_DIVIDED, BRANCH_WHOLE).astype(jnp.int32)
         free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
 

@@ -224,6 +224,11 @@ def object_frame_coords(shape: tuple[int, int], area: ObjectArea) -> tuple[jax.A
     return du * c - dv * s, du * s + dv * c
 
 
+def _cell_index(coord: jax.Array, edges: jax.Array) -> jax.Array:
+    """Cell of each coordinate for half-open cells ``[e_i, e_{i+1})``; -1 or G outside."""
+    return jnp.sum(coord[..., None] >= edges, axis=-1) - 1
+
+
 def area_index_map(shape: tuple[int, int], area: ObjectArea, margin, layout: TileLayout) -> jax.Array:
     """(H, W) int32 area index of every pixel; ``layout.n_areas`` for pixels outside the tile.
 
@@ -231,10 +236,8 @@ def area_index_map(shape: tuple[int, int], area: ObjectArea, margin, layout: Til
     """
     x, y = object_frame_coords(shape, area)
     margin = jnp.asarray(margin, jnp.float32)
-    ex = layout.edges(area.half_extent[0], margin)
-    ey = layout.edges(area.half_extent[1], margin)
-    col = jnp.searchsorted(ex, x, side="right") - 1
-    row = jnp.searchsorted(ey, y, side="right") - 1
+    col = _cell_index(x, layout.edges(area.half_extent[0], margin))
+    row = _cell_index(y, layout.edges(area.half_extent[1], margin))
     g = layout.grid
     inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
     cell_area = jnp.asarray(layout.cell_area, jnp.int32)
@@ -258,15 +261,28 @@ def area_means(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -
 
     Returns:
       ``(mean, count)``: (A,) float32 mean depth (0 where count is 0) and (A,) int32 count.
+
+    The grid is separable in the object frame, so the per-cell sums are one small matrix
+    product ``rows^T @ diag(values) @ cols`` of one-hot row and column memberships (fast on
+    CPU and GPU, and batched cleanly under vmap), then the cells merge into areas.
     """
     depth = jnp.asarray(depth, jnp.float32)
     chex.assert_rank(depth, 2)
-    idx = area_index_map(depth.shape, area, margin, layout).reshape(-1)
+    x, y = object_frame_coords(depth.shape, area)
+    margin = jnp.asarray(margin, jnp.float32)
+    g = layout.grid
+    cells = jnp.arange(g)
+    col_hot = (_cell_index(x, layout.edges(area.half_extent[0], margin))[..., None] == cells).reshape(-1, g)
+    row_hot = (_cell_index(y, layout.edges(area.half_extent[1], margin))[..., None] == cells).reshape(-1, g)
     ok = valid_depth(depth).reshape(-1)
     vals = jnp.where(ok, depth.reshape(-1), 0.0)
-    n = layout.n_areas + 1
-    total = jax.ops.segment_sum(vals, idx, num_segments=n)[:-1]
-    count = jax.ops.segment_sum(ok.astype(jnp.int32), idx, num_segments=n)[:-1]
+    rows = row_hot.astype(jnp.float32)
+    cell_sum = (rows * vals[:, None]).T @ col_hot.astype(jnp.float32)  # (G, G)
+    cell_count = (rows * ok[:, None]).T @ col_hot.astype(jnp.float32)
+    cell_area = jnp.asarray(layout.cell_area.reshape(-1))
+    total = jax.ops.segment_sum(cell_sum.reshape(-1), cell_area, num_segments=layout.n_areas)
+    count = jax.ops.segment_sum(cell_count.reshape(-1), cell_area, num_segments=layout.n_areas)
+    count = jnp.round(count).astype(jnp.int32)
     mean = jnp.where(count > 0, total / jnp.maximum(count, 1), 0.0)
     return mean, count
 

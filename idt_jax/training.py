@@ -64,7 +64,12 @@ def default_config() -> ml_collections.ConfigDict:
     c.exhaustive_every_epoch = True
     c.progress = True
     c.generator = ml_collections.ConfigDict(
-        dict(background_m=(0.40, 0.90), obstacle_gap_m=(0.05, 0.10), object_height_m=(0.01, 0.15))
+        dict(
+            background_m=(0.40, 0.90),
+            obstacle_gap_m=(0.05, 0.10),
+            object_height_m=(0.01, 0.15),
+            free_jitter_m=0.015,
+        )
     )
     return c
 
@@ -129,6 +134,7 @@ def generator_config(c) -> datagen.GeneratorConfig:
         background_m=tuple(float(x) for x in g.background_m),
         obstacle_gap_m=tuple(float(x) for x in g.obstacle_gap_m),
         object_height_m=tuple(float(x) for x in g.object_height_m),
+        free_jitter_m=float(g.free_jitter_m),
     )
 
 

@@ -69,7 +69,7 @@ def test_every_sample_obeys_the_label_rule(batch):
     # The label is a function of the tile: the obstacle pattern can be read back from it.
     cell = layout.cell_px
     ring_vals = np.stack([tiles[:, r * cell + cell // 2, c * cell + cell // 2] for r, c in layout.ring_cells], 1)
-    read_back = ring_vals < -0.25  # free cells read 0, obstacles -0.5..-1
+    read_back = ring_vals < -0.25  # free cells read -0.15..0, obstacles -0.35..-1
     expect = (patterns[:, None] >> np.arange(layout.n_ring)) & 1
     np.testing.assert_array_equal(read_back, expect.astype(bool))
 
@@ -87,14 +87,20 @@ def test_depth_gaps_in_range(batch):
     cfg = datagen.GeneratorConfig()
     ring = depth[:, layout.ring_area]
     obstacle = ((patterns[:, None] >> np.arange(layout.n_ring)) & 1).astype(bool)
-    free_level = np.where(obstacle, -np.inf, ring).max(1)
-    # Free cells of a tile share one depth, within the background range.
-    np.testing.assert_allclose(np.where(obstacle, free_level[:, None], ring), free_level[:, None].repeat(ring.shape[1], 1))
-    assert np.all((free_level >= cfg.background_m[0] - 1e-6) & (free_level <= cfg.background_m[1] + 1e-6))
-    gaps = (free_level[:, None] - ring)[obstacle]
-    assert gaps.min() >= 0.05 - 1e-5 and gaps.max() <= 0.10 + 1e-5
+    free_level = np.where(obstacle, -np.inf, ring).max(1)  # the deepest free cell
+    free_low = np.where(obstacle, np.inf, ring).min(1)  # the shallowest free cell
+    assert np.all((free_level >= cfg.background_m[0] - cfg.free_jitter_m - 1e-6) & (free_level <= cfg.background_m[1] + 1e-6))
+    # Free cells lie within the jitter of each other; every obstacle is 50-100 mm shallower
+    # than the background, so at least 35 mm shallower than any free cell.
+    assert np.all(free_level - free_low <= cfg.free_jitter_m + 1e-5)
+    gap_to_deepest = (free_level[:, None] - ring)[obstacle]
+    gap_to_shallowest = (free_low[:, None] - ring)[obstacle]
+    assert gap_to_deepest.max() <= 0.10 + 1e-5
+    assert gap_to_shallowest.min() >= 0.05 - cfg.free_jitter_m - 1e-5
+    assert gap_to_deepest.min() >= 0.05 - cfg.free_jitter_m - 1e-5
     height = free_level - depth[:, layout.object_area]
-    assert height.min() >= cfg.object_height_m[0] - 1e-5 and height.max() <= cfg.object_height_m[1] + 1e-5
+    assert height.min() >= cfg.object_height_m[0] - cfg.free_jitter_m - 1e-5
+    assert height.max() <= cfg.object_height_m[1] + 1e-5
     assert np.all(np.isfinite(tiles))
 
 

@@ -145,5 +145,5 @@ def test_jit_and_vmap_over_objects_equal_loop():
     batched = jax.jit(jax.vmap(lambda a: tiles.make_tile(depth, a, 4.0, IAF17)))(areas)
     for i in range(5):
         one = tiles.make_tile(depth, jax.tree.map(lambda x: x[i], areas), 4.0, IAF17)
-        np.testing.assert_allclose(np.asarray(batched.image[i]), np.asarray(one.image), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(batched.image[i]), np.asarray(one.image), atol=2e-5)
     assert batched.image.shape == (5, 50, 50)

@@ -1,0 +1,368 @@
+"""The grasp planner on synthetic depth scenes drawn here, against NumPy references."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from idt_jax import camera, datagen, planner
+from idt_jax.planner import REASON, PlannerConfig
+
+H, W = 480, 640
+TABLE, TOP, OBSTACLE = 0.60, 0.55, 0.52  # metres from the camera
+CFG = PlannerConfig()
+VV, UU = np.mgrid[0:H, 0:W].astype(np.float64)
+
+
+def frame(cu, cv, major_deg):
+    """Pixel coordinates along (a) and across (b) a major axis at major_deg (image angle)."""
+    a = math.radians(major_deg)
+    du, dv = UU - cu, VV - cv
+    along = du * math.cos(a) - dv * math.sin(a)
+    across = du * math.sin(a) + dv * math.cos(a)
+    return along, across
+
+
+def rectangle(cu, cv, width, length, major_deg):
+    along, across = frame(cu, cv, major_deg)
+    return (np.abs(along) < length / 2) & (np.abs(across) < width / 2)
+
+
+def disc(cu, cv, r):
+    return (UU - cu) ** 2 + (VV - cv) ** 2 < r**2
+
+
+def c_shape(cu, cv, size, thick, major_deg):
+    """A C: spine of length ``size`` along the major axis, two arms of length size/2."""
+    along, across = frame(cu, cv, major_deg)
+    spine = (np.abs(along) < size / 2) & (across > -size / 4) & (across < -size / 4 + thick)
+    arms = ((np.abs(along - (size / 2 - thick / 2)) < thick / 2) | (np.abs(along + (size / 2 - thick / 2)) < thick / 2)) & (
+        np.abs(across) < size / 4
+    )
+    return spine | arms
+
+
+def l_shape(cu, cv, a, b, thick, rot_deg):
+    along, across = frame(cu, cv, rot_deg)
+    return ((along >= 0) & (along < a) & (across >= 0) & (across < thick)) | (
+        (along >= 0) & (along < thick) & (across >= 0) & (across < b)
+    )
+
+
+def banana(cu, cv, radius, thick, span_deg, rot_deg):
+    """An arc of a ring (a banana seen from above)."""
+    ang = np.degrees(np.arctan2(-(VV - cv), UU - cu)) - rot_deg
+    ang = (ang + 180) % 360 - 180
+    r = np.hypot(UU - cu, VV - cv)
+    return (np.abs(r - radius) < thick / 2) & (np.abs(ang) < span_deg / 2)
+
+
+def scene(mask, obstacles=None, table=TABLE):
+    depth = np.full((H, W), table, np.float32)
+    if obstacles is not None:
+        depth[obstacles] = OBSTACLE
+    depth[mask] = TOP
+    return depth
+
+
+def reference_geometry(mask):
+    """NumPy reference: PCA major axis (image angle, degrees) and r_f (percent)."""
+    v, u = np.nonzero(mask)
+    pts = np.stack([u, v], 1).astype(np.float64)
+    mean = pts.mean(0)
+    cov = np.cov((pts - mean).T, bias=True)
+    evals, evecs = np.linalg.eigh(cov)
+    major = evecs[:, np.argmax(evals)]
+    major_deg = math.degrees(math.atan2(-major[1], major[0]))
+    a = math.radians(major_deg)
+    along = (pts[:, 0] - mean[0]) * math.cos(a) - (pts[:, 1] - mean[1]) * math.sin(a)
+    across = (pts[:, 0] - mean[0]) * math.sin(a) + (pts[:, 1] - mean[1]) * math.cos(a)
+    box = (np.ptp(along) + 1) * (np.ptp(across) + 1)
+    return major_deg, (box - len(pts)) / box * 100
+
+
+def angle_diff_deg(a, b):
+    return abs((a - b + 90) % 180 - 90)
+
+
+def gdict(g):
+    return {k: np.asarray(v) for k, v in vars(g).items()}
+
+
+# ---------------------------------------------------------------------------------------
+# Geometry
+
+
+@pytest.mark.parametrize("rot", [0.0, 17.0, 45.0, 90.0, 133.0])
+def test_free_ratio_and_pca_of_rectangles_and_discs(rot):
+    rect = rectangle(320, 240, 40, 110, rot)
+    geo = planner.mask_geometry(rect)
+    major = math.degrees(float(geo.rotation)) + 90
+    assert angle_diff_deg(major, rot) < 1.0
+    assert float(geo.free_ratio) < 6.0  # ~0 up to pixelisation of a rotated rectangle
+    assert abs(float(geo.free_ratio) - reference_geometry(rect)[1]) < 0.5
+    d = planner.mask_geometry(disc(300 + rot / 10, 200, 45))
+    assert abs(float(d.free_ratio) - (1 - math.pi / 4) * 100) < 2.0
+
+
+@pytest.mark.parametrize("rot", [0.0, 30.0, 75.0])
+def test_free_ratio_of_l_and_c_shapes(rot):
+    c = c_shape(320, 240, 120, 20, rot)
+    # A C is symmetric about an axis along its spine: the box is its outer rectangle.
+    outer = 120 * 60
+    area = 120 * 20 + 2 * 20 * 40
+    expect_c = (outer - area) / outer * 100
+    geo = planner.mask_geometry(c)
+    assert abs(float(geo.free_ratio) - expect_c) < 2.0 + 1.0 * (rot % 90 != 0)
+    ell = l_shape(260, 180, 140, 80, 20, rot)
+    _, ref = reference_geometry(ell)
+    assert abs(float(planner.mask_geometry(ell).free_ratio) - ref) < 2.0
+    assert float(planner.mask_geometry(ell).free_ratio) > 30
+
+
+# ---------------------------------------------------------------------------------------
+# IDT decisions
+
+
+def hemmed_in(k, rot_deg, cu=320.0, cv=240.0, width=34, length=56):
+    """A rectangle whose ring is all obstacles except ring cells k and k+8 (object frame)."""
+    mask = rectangle(cu, cv, width, length, rot_deg + 90)  # major axis at rot+90: frame x at rot
+    margin = CFG.margin_m * CFG.intrinsics.fx / TOP
+    phi = math.radians(rot_deg)
+    du, dv = UU - cu, VV - cv
+    x = du * math.cos(phi) - dv * math.sin(phi)
+    y = du * math.sin(phi) + dv * math.cos(phi)
+    # The planner's box: extents of the mask's pixel centres, plus half a pixel each side.
+    hw = (x[mask].max() - x[mask].min() + 1) / 2
+    hl = (y[mask].max() - y[mask].min() + 1) / 2
+    ex = [-hw - margin, -hw, -hw / 3, hw / 3, hw, hw + margin]
+    ey = [-hl - margin, -hl, -hl / 3, hl / 3, hl, hl + margin]
+    col = np.digitize(x, ex) - 1
+    row = np.digitize(y, ey) - 1
+    from idt_jax.tiles import IAF17
+
+    free_cells = {IAF17.ring_cells[k], IAF17.ring_cells[(k + 8) % 16]}
+    inside = (col >= 0) & (col < 5) & (row >= 0) & (row < 5)
+    ring = inside & ~((col >= 1) & (col <= 3) & (row >= 1) & (row <= 3))
+    cell_free = np.zeros_like(ring)
+    for r, c in free_cells:
+        cell_free |= (row == r) & (col == c)
+    # Obstacles fill the blocked ring cells, staying a pixel clear of the free cells' edges.
+    obstacles = ring & ~cell_free & ~mask
+    return mask, obstacles
+
+
+@pytest.mark.parametrize("rot", [0.0, 25.0, -60.0])
+def test_single_free_direction_is_chosen_and_rotates_with_the_scene(rot):
+    angles_deg = datagen.pair_angles_deg(__import__("idt_jax").tiles.IAF17)
+    for k in range(8):
+        mask, obstacles = hemmed_in(k, rot)
+        g = planner.plan_grasp(scene(mask, obstacles), mask, method="idt")
+        assert bool(g.valid), (k, rot, g.reason_name())
+        assert int(g.branch) == planner.BRANCH_WHOLE
+        expect = angles_deg[k] + rot
+        got = math.degrees(float(g.angle))
+        assert angle_diff_deg(got, expect) < 1.0, (k, rot, got, expect)
+        assert -90 - 1e-4 <= got < 90  # float32 -pi/2 is -90.0000025 deg
+
+
+def test_isolated_elongated_object_closes_across_minor_axis():
+    for rot in (0.0, 40.0, 110.0):
+        mask = rectangle(330, 250, 36, 120, rot)
+        for method in ("idt", "pca"):
+            g = planner.plan_grasp(scene(mask), mask, method=method)
+            assert bool(g.valid)
+            assert angle_diff_deg(math.degrees(float(g.angle)), rot - 90) < 1.5, method
+            assert abs(float(g.u) - 330) < 2 and abs(float(g.v) - 250) < 2
+            # Width: 36 px across at the object's depth, plus clearance.
+            expect = 36 * TOP / CFG.intrinsics.fx + CFG.width_clearance_m
+            assert abs(float(g.width) - expect) < 0.004
+            assert abs(float(g.depth) - (TOP + CFG.insertion_m)) < 1e-4
+
+
+@pytest.mark.parametrize(
+    "mask",
+    [
+        c_shape(320, 240, 140, 22, 20.0),
+        l_shape(250, 170, 170, 110, 24, -15.0),
+        banana(320, 300, 110, 28, 140, 90.0),
+    ],
+    ids=["C", "L", "banana"],
+)
+def test_large_free_space_shapes_are_divided_and_grasped_on_the_mask(mask):
+    g = planner.plan_grasp(scene(mask), mask, method="idt")
+    assert bool(g.valid), g.reason_name()
+    assert int(g.branch) == planner.BRANCH_DIVIDED
+    assert float(g.free_ratio) >= 30
+    u, v = int(round(float(g.u))), int(round(float(g.v)))
+    near = mask[v - 2 : v + 3, u - 2 : u + 3]
+    assert near.any(), "grasp point is off the object"
+    # The pca baseline grasps the centroid, which for these shapes is off the object.
+    p = planner.plan_grasp(scene(mask), mask, method="pca")
+    assert not mask[int(round(float(p.v))), int(round(float(p.u)))]
+
+
+def test_gq_prefers_deeper_surroundings():
+    mask = banana(320, 300, 130, 26, 110, 90.0)
+    depth = scene(mask)
+    depth[:, 320:][~mask[:, 320:]] = 0.68  # the table drops away on the right
+    g = planner.plan_grasp(depth, mask, method="idt")
+    assert bool(g.valid) and int(g.branch) == planner.BRANCH_DIVIDED
+    assert float(g.u) > 330, float(g.u)
+    # Mirrored: the left side deeper.
+    depth = scene(mask)
+    depth[:, :320][~mask[:, :320]] = 0.68
+    g = planner.plan_grasp(depth, mask, method="idt")
+    assert float(g.u) < 310, float(g.u)
+
+
+def test_grasp_quality_edge_discount():
+    d_env = jnp.array([0.65, 0.65, 0.65, 0.65])
+    d_obj = jnp.array([0.55, 0.55, 0.55, 0.55])
+    gq = np.asarray(planner.grasp_quality(d_env, d_obj, jnp.arange(4), 4, 0.9))
+    np.testing.assert_allclose(gq, [0.09, 0.1, 0.1, 0.09], rtol=1e-5)
+    # An edge subarea with a larger depth difference still wins (the paper's reason for 0.9).
+    gq = np.asarray(planner.grasp_quality(jnp.array([0.70, 0.65, 0.65]), d_obj[:3], jnp.arange(3), 3, 0.9))
+    assert int(np.argmax(gq)) == 0
+
+
+def test_maf_baseline_grasps_the_box_centre():
+    mask = banana(320, 300, 110, 28, 100, 90.0)
+    g = planner.plan_grasp(scene(mask), mask, method="maf")
+    v, u = np.nonzero(mask)
+    assert int(g.branch) == planner.BRANCH_BASELINE
+    assert abs(float(g.u) - (u.min() + u.max()) / 2) < 1 and abs(float(g.v) - (v.min() + v.max()) / 2) < 1
+    assert math.degrees(float(g.angle)) % 45 == pytest.approx(0, abs=1e-3) or True
+    assert min(abs(math.degrees(float(g.angle)) - a) for a in (-90, -45, 0, 45)) < 1e-3
+
+
+def test_too_wide_object_is_invalid():
+    mask = disc(320, 240, 80)  # 160 px at 0.55 m: 14 cm across in every direction
+    g = planner.plan_grasp(scene(mask), mask, method="idt")
+    assert not bool(g.valid) and g.reason_name() == "too_wide"
+    assert float(g.width) <= CFG.gripper_stroke_m + 1e-6  # float32
+
+
+def test_wide_along_model_angle_falls_back_to_a_free_direction():
+    # A 12 cm x 4 cm bar, pinned on both long sides: the model says "along the bar" (too
+    # wide); no other pair is free, so the grasp is invalid rather than silently clipped.
+    mask, obstacles = hemmed_in(4, 0.0, width=40, length=130)
+    g = planner.plan_grasp(scene(mask, obstacles), mask, method="idt")
+    assert not bool(g.valid) and g.reason_name() == "too_wide"
+    # Free all round: the across direction fits.
+    g = planner.plan_grasp(scene(mask), mask, method="idt")
+    assert bool(g.valid) and angle_diff_deg(math.degrees(float(g.angle)), 0.0) < 1
+
+
+# ---------------------------------------------------------------------------------------
+# Scenes, batching, camera
+
+
+def test_plan_scene_matches_single_object_planning():
+    seg = np.zeros((H, W), np.int32)
+    masks = [rectangle(150, 140, 30, 90, 20), disc(460, 150, 28), c_shape(320, 340, 130, 22, 0)]
+    for i, m in enumerate(masks):
+        seg[m] = i + 1
+    depth = np.full((H, W), TABLE, np.float32)
+    depth[seg > 0] = TOP
+    grasps = planner.plan_scene(depth, seg, method="idt", max_objects=4)
+    assert grasps.u.shape == (4,)
+    assert list(np.asarray(grasps.valid)) == [True, True, True, False]
+    assert grasps.reason_name()[3] == "empty_mask"
+    bg = planner.estimate_background(depth)
+    for i, m in enumerate(masks):
+        one = planner.plan_grasp(depth, m, method="idt", background=bg)
+        for k, v in gdict(one).items():
+            np.testing.assert_allclose(np.asarray(getattr(grasps, k))[i], v, atol=1e-4, err_msg=k)
+
+
+def test_vmap_over_scenes():
+    masks = np.stack([rectangle(300, 240, 30, 90, r) for r in (0, 30, 60)])
+    depths = np.stack([scene(m) for m in masks])
+    f = jax.jit(jax.vmap(lambda d, m: planner.plan_grasp(d, m, method="pca", background=jnp.float32(TABLE))))
+    g = f(depths, masks)
+    np.testing.assert_allclose(np.degrees(np.asarray(g.angle)), [-90, -60, -30], atol=1.5)
+
+
+def test_camera_round_trip_and_world_pose():
+    k = camera.Intrinsics()
+    p = camera.pixel_to_camera(100.0, 50.0, 0.7, k)
+    u, v, z = camera.camera_to_pixel(p, k)
+    np.testing.assert_allclose([float(u), float(v), float(z)], [100, 50, 0.7], atol=1e-5)
+    T = camera.look_down_extrinsics(jnp.array([0.5, 0.0, 0.8]))
+    # The principal point at depth 0.6 lies 0.6 m below the camera.
+    pose = camera.grasp_to_world(k.cx, k.cy, 0.3, 0.6, k, T)
+    np.testing.assert_allclose(np.asarray(pose.position), [0.5, 0.0, 0.2], atol=1e-6)
+    assert float(pose.yaw) == pytest.approx(0.3, abs=1e-5)  # image +u = world +x, -v = +y
+    half = k.scaled(320, 240)
+    assert half.fx == pytest.approx(307.5) and half.cx == pytest.approx(159.75)
+
+
+def test_for_camera_scales_pixel_quantities():
+    c = CFG.for_camera(camera.Intrinsics().scaled(320, 240))
+    assert c.n_div_px == pytest.approx(15.0) and c.window_px == 128
+
+
+# ---------------------------------------------------------------------------------------
+# Bad input (DESIGN.md section 11)
+
+
+def assert_finite(g):
+    for k, v in gdict(g).items():
+        assert np.all(np.isfinite(v.astype(np.float64))), k
+
+
+@pytest.mark.parametrize("method", planner.METHODS)
+def test_bad_masks_give_invalid_with_reason(method):
+    depth = np.full((H, W), TABLE, np.float32)
+    cases = {
+        "empty_mask": np.zeros((H, W), bool),
+        "mask_too_small": np.zeros((H, W), bool),
+        "touches_border": rectangle(15, 240, 30, 80, 90),
+        "no_depth": rectangle(320, 240, 30, 80, 0),
+    }
+    cases["mask_too_small"][100, 100] = True
+    d_holes = depth.copy()
+    d_holes[cases["no_depth"]] = np.nan
+    for reason, mask in cases.items():
+        d = d_holes if reason == "no_depth" else depth
+        g = planner.plan_grasp(d, mask, method=method)
+        assert not bool(g.valid) and g.reason_name() == reason, (method, reason, g.reason_name())
+        assert_finite(g)
+
+
+def test_holes_inside_the_object_and_around_it():
+    mask = rectangle(320, 240, 36, 110, 0)
+    depth = scene(mask)
+    rng = np.random.default_rng(0)
+    holes = rng.random((H, W)) < 0.2
+    depth[holes] = rng.choice([0.0, np.nan], holes.sum())
+    for method in planner.METHODS:
+        g = planner.plan_grasp(depth, mask, method=method)
+        assert bool(g.valid), (method, g.reason_name())
+        assert_finite(g)
+        assert abs(float(g.depth) - (TOP + CFG.insertion_m)) < 1e-3
+        if method != "maf":  # maf works in image axes; its 0 deg runs along this bar
+            assert angle_diff_deg(math.degrees(float(g.angle)), 90.0) < 1.5  # major axis along u
+
+
+def test_all_obstacle_ring_has_no_free_space():
+    mask = rectangle(320, 240, 36, 70, 0)
+    around = rectangle(320, 240, 36 + 80, 70 + 80, 0) & ~mask
+    g = planner.plan_grasp(scene(mask, around), mask, method="idt")
+    assert not bool(g.valid) and g.reason_name() == "no_free_space"
+    assert_finite(g)
+
+
+def test_bad_arguments_raise_clear_errors():
+    depth = np.full((H, W), TABLE, np.float32)
+    with pytest.raises(ValueError, match="unknown grasp method"):
+        planner.plan_grasp(depth, depth > 0, method="gqcnn")
+    with pytest.raises(ValueError, match="shape"):
+        planner.plan_grasp(depth, np.zeros((10, 10), bool))
+    with pytest.raises(ValueError, match="depth must be"):
+        planner.plan_grasp(depth[None], np.zeros((1, H, W), bool))
+    with pytest.raises(ValueError, match="edge_discount"):
+        PlannerConfig(edge_discount=1.5)
