@@ -12,7 +12,6 @@ Latency: ``plan_scene`` jitted, median of 20 calls after a warm-up. Throughput:
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 
@@ -21,33 +20,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from idt_jax import planner
+from idt_jax.synthetic import draw_scene
 
 H, W = 480, 640
-
-
-def draw_scene(rng):
-    vv, uu = np.mgrid[0:H, 0:W].astype(np.float64)
-    seg = np.zeros((H, W), np.int32)
-    depth = np.full((H, W), 0.6, np.float32)
-    slots = [(140, 130), (330, 120), (510, 140), (200, 340), (460, 350)]
-    for i, (cu, cv) in enumerate(slots):
-        cu, cv = cu + rng.uniform(-15, 15), cv + rng.uniform(-15, 15)
-        a = rng.uniform(0, math.pi)
-        along = (uu - cu) * math.cos(a) - (vv - cv) * math.sin(a)
-        across = (uu - cu) * math.sin(a) + (vv - cv) * math.cos(a)
-        kind = i % 4
-        if kind == 0:
-            m = (np.abs(along) < 55) & (np.abs(across) < 18)
-        elif kind == 1:
-            r = np.hypot(uu - cu, vv - cv + 60)
-            m = (np.abs(r - 80) < 12) & (vv < cv + 10)
-        elif kind == 2:
-            m = np.hypot(uu - cu, vv - cv) < 35
-        else:
-            m = ((np.abs(along) < 50) & (np.abs(across + 25) < 10)) | ((np.abs(np.abs(along) - 40) < 10) & (np.abs(across) < 25))
-        seg[m & (seg == 0)] = i + 1
-        depth[seg == i + 1] = 0.6 - rng.uniform(0.03, 0.08)
-    return depth, seg
 
 
 def median_time(fn, reps):
