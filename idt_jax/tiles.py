@@ -330,8 +330,3 @@ def make_tile(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) ->
     valid = count > 0
     values, filled, reference = normalise_areas(mean, valid, layout)
     return Tile(image=render_tile(values, layout), area_depth=filled, valid=valid, reference=reference)
-
-
-def angle_of_ring_cell(k, layout: TileLayout):
-    """Direction (radians, object frame) that ring cell k stands for."""
-    return 2.0 * np.pi * np.asarray(k) / layout.n_ring

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from idt_jax import camera, datagen, planner
-from idt_jax.planner import REASON, PlannerConfig
+from idt_jax.planner import PlannerConfig
+from idt_jax.tiles import IAF17
 
 H, W = 480, 640
 TABLE, TOP, OBSTACLE = 0.60, 0.55, 0.52  # metres from the camera
@@ -141,22 +142,20 @@ def hemmed_in(k, rot_deg, cu=320.0, cv=240.0, width=34, length=56):
     ey = [-hl - margin, -hl, -hl / 3, hl / 3, hl, hl + margin]
     col = np.digitize(x, ex) - 1
     row = np.digitize(y, ey) - 1
-    from idt_jax.tiles import IAF17
-
     free_cells = {IAF17.ring_cells[k], IAF17.ring_cells[(k + 8) % 16]}
     inside = (col >= 0) & (col < 5) & (row >= 0) & (row < 5)
     ring = inside & ~((col >= 1) & (col <= 3) & (row >= 1) & (row <= 3))
     cell_free = np.zeros_like(ring)
     for r, c in free_cells:
         cell_free |= (row == r) & (col == c)
-    # Obstacles fill the blocked ring cells, staying a pixel clear of the free cells' edges.
+    # Obstacles fill the blocked ring cells.
     obstacles = ring & ~cell_free & ~mask
     return mask, obstacles
 
 
 @pytest.mark.parametrize("rot", [0.0, 25.0, -60.0])
 def test_single_free_direction_is_chosen_and_rotates_with_the_scene(rot):
-    angles_deg = datagen.pair_angles_deg(__import__("idt_jax").tiles.IAF17)
+    angles_deg = datagen.pair_angles_deg(IAF17)
     for k in range(8):
         mask, obstacles = hemmed_in(k, rot)
         g = planner.plan_grasp(scene(mask, obstacles), mask, method="idt")
@@ -234,7 +233,6 @@ def test_maf_baseline_grasps_the_box_centre():
     v, u = np.nonzero(mask)
     assert int(g.branch) == planner.BRANCH_BASELINE
     assert abs(float(g.u) - (u.min() + u.max()) / 2) < 1 and abs(float(g.v) - (v.min() + v.max()) / 2) < 1
-    assert math.degrees(float(g.angle)) % 45 == pytest.approx(0, abs=1e-3) or True
     assert min(abs(math.degrees(float(g.angle)) - a) for a in (-90, -45, 0, 45)) < 1e-3
 
 
