@@ -19,8 +19,8 @@ Sampling sets the angle first, as the paper does: the class is drawn uniformly, 
 pattern uniformly among those whose label is that class (an index into a per-class table of
 the exhaustive labelled set, so no rejection loop). Depths are then drawn in metres: a
 background (free-space) level, obstacles 50-100 mm shallower than it per cell, free cells
-within ``free_jitter_m`` (15 mm) of it, and an object of random height; the tile is normalised exactly as the planner normalises a real one
-(:func:`idt_jax.tiles.normalise_areas`).
+within ``free_jitter_m`` (15 mm) of it, and an object of random height; the tile is
+normalised exactly as the planner normalises a real one (:func:`idt_jax.tiles.normalise_areas`).
 """
 
 from __future__ import annotations

@@ -350,8 +350,7 @@ def _ring_stats(tile: tiles_lib.Tile, layout):
 
 def _free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
     """(P,) bool: classes whose two ring cells read as free in this tile."""
-    ring_vals = (tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference) / tiles_lib.DEPTH_SCALE_M
-    free = ring_vals > -threshold_m / tiles_lib.DEPTH_SCALE_M
+    free = tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m
     p = layout.n_pairs
     pair_free = free[:p] & free[p:]
     cls = datagen.class_of_pair(layout)
@@ -425,9 +424,9 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
 
     # Static window around the centroid.
     wh, ww = min(config.window_px, h), min(config.window_px, w)
-    vv, uu = jnp.meshgrid(jnp.arange(h, dtype=jnp.float32), jnp.arange(w, dtype=jnp.float32), indexing="ij")
     nn = jnp.maximum(n, 1)
-    cu_full, cv_full = jnp.sum(uu * mask) / nn, jnp.sum(vv * mask) / nn
+    cu_full = jnp.sum(mask, axis=0) @ jnp.arange(w, dtype=jnp.float32) / nn
+    cv_full = jnp.sum(mask, axis=1) @ jnp.arange(h, dtype=jnp.float32) / nn
     top = jnp.clip(jnp.round(cv_full).astype(jnp.int32) - wh // 2, 0, h - wh)
     left = jnp.clip(jnp.round(cu_full).astype(jnp.int32) - ww // 2, 0, w - ww)
     d_w = jax.lax.dynamic_slice(depth, (top, left), (wh, ww))
@@ -477,11 +476,6 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
         c_xy, c_half, c_band, c_valid, c_of_pixel = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s)
         c_center = jax.vmap(lambda p: _to_image(centroid, p, phi))(c_xy)
-        areas = tiles_lib.ObjectArea(
-            jnp.concatenate([whole_area.center[None], c_center]),
-            jnp.concatenate([whole_area.half_extent[None], c_half]),
-            jnp.full((c_center.shape[0] + 1,), phi),
-        )
         whole_tile = tiles_lib.make_tile(d_w, whole_area, margin_px, layout)
         sub = min(config.subarea_window_px, wh, ww)
 
@@ -504,7 +498,8 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         divided = (free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
         pick = jnp.where(divided, best + 1, 0)
         tile = jax.tree.map(lambda a: a[pick], all_tiles)
-        center, angle_obj, rot = areas.center[pick], angles[pick], phi
+        center = jnp.concatenate([box_center[None], c_center])[pick]
+        angle_obj, rot = angles[pick], phi
         quality = jnp.where(divided, c_gq[best], gq[0])
         tile_reference = tile.reference
         chosen_member = jnp.where(divided, c_of_pixel == best, m_w)
@@ -534,8 +529,7 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     grasp_depth = jnp.minimum(top_depth + config.insertion_m, background - config.table_clearance_m)
     grasp_depth = jnp.where(background > 0, grasp_depth, top_depth + config.insertion_m)
 
-    no_free = (background - tile_reference) > config.obstacle_threshold_m
-    no_free = no_free & (method != "pca")
+    no_free = (background - tile_reference) > config.obstacle_threshold_m  # pca: reference = background
     reason = jnp.select(
         [
             n == 0,

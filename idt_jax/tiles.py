@@ -229,15 +229,21 @@ def _cell_index(coord: jax.Array, edges: jax.Array) -> jax.Array:
     return jnp.sum(coord[..., None] >= edges, axis=-1) - 1
 
 
+def _cell_rows_cols(shape, area: ObjectArea, margin, layout: TileLayout) -> tuple[jax.Array, jax.Array]:
+    """(H, W) grid row and column of every pixel (outside the grid: -1 or G)."""
+    x, y = object_frame_coords(shape, area)
+    margin = jnp.asarray(margin, jnp.float32)
+    row = _cell_index(y, layout.edges(area.half_extent[1], margin))
+    col = _cell_index(x, layout.edges(area.half_extent[0], margin))
+    return row, col
+
+
 def area_index_map(shape: tuple[int, int], area: ObjectArea, margin, layout: TileLayout) -> jax.Array:
     """(H, W) int32 area index of every pixel; ``layout.n_areas`` for pixels outside the tile.
 
     Cells are half-open intervals ``[e_i, e_{i+1})`` of the object-frame coordinates.
     """
-    x, y = object_frame_coords(shape, area)
-    margin = jnp.asarray(margin, jnp.float32)
-    col = _cell_index(x, layout.edges(area.half_extent[0], margin))
-    row = _cell_index(y, layout.edges(area.half_extent[1], margin))
+    row, col = _cell_rows_cols(shape, area, margin, layout)
     g = layout.grid
     inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
     cell_area = jnp.asarray(layout.cell_area, jnp.int32)
@@ -268,12 +274,11 @@ def area_means(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -
     """
     depth = jnp.asarray(depth, jnp.float32)
     chex.assert_rank(depth, 2)
-    x, y = object_frame_coords(depth.shape, area)
-    margin = jnp.asarray(margin, jnp.float32)
+    row, col = _cell_rows_cols(depth.shape, area, margin, layout)
     g = layout.grid
     cells = jnp.arange(g)
-    col_hot = (_cell_index(x, layout.edges(area.half_extent[0], margin))[..., None] == cells).reshape(-1, g)
-    row_hot = (_cell_index(y, layout.edges(area.half_extent[1], margin))[..., None] == cells).reshape(-1, g)
+    col_hot = (col[..., None] == cells).reshape(-1, g)
+    row_hot = (row[..., None] == cells).reshape(-1, g)
     ok = valid_depth(depth).reshape(-1)
     vals = jnp.where(ok, depth.reshape(-1), 0.0)
     rows = row_hot.astype(jnp.float32)

@@ -73,6 +73,9 @@ def test_area_means_match_pixel_loop_reference(layout):
         area = ObjectArea(jnp.asarray(center, jnp.float32), jnp.asarray(half, jnp.float32), jnp.float32(rot))
         mean, count = tiles.area_means(depth, area, margin, layout)
         np.testing.assert_array_equal(np.asarray(count), ref_count)
+        idx = np.asarray(tiles.area_index_map(depth.shape, area, margin, layout))
+        ok = np.isfinite(depth) & (depth > 0)
+        np.testing.assert_array_equal(np.bincount(idx[ok], minlength=layout.n_areas + 1)[:-1], ref_count)
         np.testing.assert_allclose(np.asarray(mean), ref_mean, rtol=1e-5, atol=1e-6)
         done += 1
 
