@@ -1,0 +1,351 @@
+"""MJX clutter environment: dense scenes of Table 3 objects, a top-down depth camera, and
+grasp execution with the UR5, all functional and batched (Playground / gymnax style).
+
+    env = envs.make("ur5_clutter", object_set="exp2")
+    state = env.reset(key)                     # jit- and vmap-able
+    depth, seg = env.observe(state)            # (H, W) metres, (H, W) int32 slot ids
+    grasp = planner.plan_grasp(depth, seg == 1, config=env.planner_config())
+    state, info = env.execute_grasp(state, grasp)
+
+Segmentation ids are **slots**: 1..num_objects in the order the objects were placed
+(0 = table); ``state.slot_object[slot - 1]`` is the object's index in ``env.object_names``.
+A success parks the object outside the workspace, so the next observation no longer shows it.
+
+Scene sampling (``reset``): ``num_objects`` distinct objects of the set, placed one after
+another, each touching the pack at a gap drawn from ``gap_m`` (default 2-8 mm, narrower than
+a 9 mm finger pad) next to an object already placed, at a random yaw; the candidate closest
+to the workspace centre among those that keep every gap >= ``gap_m[0]`` and stay inside the
+workspace wins. Footprints are discs that contain each object's top view (a little
+generously), so the true gaps are at least the drawn ones. Then the physics settles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from envs import grasp_execution as ge
+from envs import gripper, objects, scene
+from idt_jax import camera as camera_lib
+from idt_jax import planner as planner_lib
+
+ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target")
+INVALID_GRASP, NO_TARGET = len(ge.REASONS), len(ge.REASONS) + 1
+
+
+def default_config() -> ml_collections.ConfigDict:
+    c = ml_collections.ConfigDict()
+    c.object_set = "exp1"  # "exp1", "exp2", or a list of object names
+    c.num_objects = 5
+    c.workspace_half_extent_m = (0.16, 0.12)  # placement area around the world origin
+    c.gap_m = (0.002, 0.008)
+    c.placement_candidates = 48
+    c.settle_s = 0.4
+    c.after_attempt_settle_s = 0.2
+    c.image_width = 320
+    c.image_height = 240
+    c.camera_height_m = 0.65
+    c.depth_noise_std_m = 0.0
+    c.depth_hole_fraction = 0.0
+    c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
+    c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
+    c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
+    c.schedule = ml_collections.ConfigDict(dataclasses.asdict(ge.GraspSchedule()))
+    return c
+
+
+@struct.dataclass
+class State:
+    data: mjx.Data
+    slot_object: jax.Array  # (num_objects,) int32 index into env.object_names
+    present: jax.Array  # (num_objects,) bool: on the table, inside the workspace
+    placement_ok: jax.Array  # bool: every object found a collision-free spot
+    key: jax.Array
+    attempts: jax.Array  # int32
+
+
+@struct.dataclass
+class StepInfo:
+    success: jax.Array
+    reason: jax.Array  # index into ENV_REASONS
+    target_slot: jax.Array  # 1..num_objects, 0 = none
+    target_object: jax.Array  # index into env.object_names, -1 = none
+    lift_m: jax.Array
+    sim_time_s: jax.Array
+
+
+class ClutterEnv:
+    """See the module docstring. Construct with :func:`envs.make`."""
+
+    def __init__(self, config: ml_collections.ConfigDict):
+        c = config
+        self.config = c
+        self.object_names = objects.resolve_object_set(
+            c.object_set if isinstance(c.object_set, str) else tuple(c.object_set)
+        )
+        self._validate(c)
+        specs = [objects.OBJECTS[n] for n in self.object_names]
+        physics = scene.PhysicsOptions(**c.physics.to_dict())
+        self.schedule = ge.GraspSchedule(**c.schedule.to_dict())
+        self.model, self.handles = scene.compile_scene(specs, physics)
+        self.mx = mjx.put_model(self.model)
+        self._execute = ge.make_grasp_executor(self.mx, self.handles, self.schedule)
+        self.intrinsics = camera_lib.Intrinsics().scaled(c.image_width, c.image_height)
+        self.T_world_camera = camera_lib.look_down_extrinsics(jnp.array([0.0, 0.0, c.camera_height_m]))
+        self.q_home = jnp.asarray(ge.home_configuration())
+        # Footprint discs per object, padded: (n_set, max_discs, 3) and a validity mask.
+        discs = [s.footprint_discs() for s in specs]
+        m = max(len(x) for x in discs)
+        self._discs = jnp.asarray(np.stack([np.pad(x, ((0, m - len(x)), (0, 0))) for x in discs]), jnp.float32)
+        self._disc_ok = jnp.asarray(np.stack([np.arange(m) < len(x) for x in discs]))
+        self._geom_slot_body = jnp.asarray(self.handles.geom_body)
+        self._object_body = jnp.asarray(self.handles.object_body)
+        self._d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
+        self._rays = self._camera_rays()
+
+    # ------------------------------------------------------------------ config checks
+    def _validate(self, c):
+        n = int(c.num_objects)
+        if n < 1:
+            raise ValueError(f"num_objects must be >= 1, got {n}")
+        if n > len(self.object_names):
+            raise ValueError(f"num_objects={n} but the object set has only {len(self.object_names)} objects")
+        hx, hy = c.workspace_half_extent_m
+        areas = sorted((np.pi * objects.OBJECTS[o].footprint_radius_m ** 2 for o in self.object_names), reverse=True)
+        if sum(areas[:n]) > 0.9 * 4 * hx * hy:
+            raise ValueError(
+                f"{n} objects of {c.object_set!r} do not fit in a {2 * hx:.2f} x {2 * hy:.2f} m workspace; "
+                "enlarge workspace_half_extent_m or use fewer objects"
+            )
+        lo, hi = c.gap_m
+        if not 0 <= lo <= hi:
+            raise ValueError(f"gap_m must satisfy 0 <= lo <= hi, got {c.gap_m}")
+        if c.image_width < 8 or c.image_height < 8:
+            raise ValueError("image_width and image_height must be >= 8")
+        if not 0 <= c.depth_hole_fraction < 1 or c.depth_noise_std_m < 0:
+            raise ValueError("depth_hole_fraction must be in [0, 1) and depth_noise_std_m >= 0")
+
+    def planner_config(self, **overrides) -> planner_lib.PlannerConfig:
+        """The planner's configuration for this env's camera."""
+        return planner_lib.PlannerConfig(**overrides).for_camera(self.intrinsics)
+
+    # ------------------------------------------------------------------ reset
+    def _placed_discs(self, obj, x, y, yaw):
+        d = self._discs[obj]
+        c, s = jnp.cos(yaw), jnp.sin(yaw)
+        return jnp.stack([x + c * d[:, 0] - s * d[:, 1], y + s * d[:, 0] + c * d[:, 1], d[:, 2]], -1)
+
+    def _sample_layout(self, key):
+        c = self.config
+        n, k_cand = int(c.num_objects), int(c.placement_candidates)
+        hx, hy = c.workspace_half_extent_m
+        key_objs, key_first, key_rest = jax.random.split(key, 3)
+        slot_object = jax.random.permutation(key_objs, len(self.object_names))[:n].astype(jnp.int32)
+        m = self._discs.shape[1]
+        placed = jnp.zeros((n, m, 3))
+        placed_ok = jnp.zeros((n, m), bool)
+
+        def clearance(discs, ok, placed, placed_ok):
+            dist = jnp.linalg.norm(discs[:, None, None, :2] - placed[None, :, :, :2], axis=-1)
+            gap = dist - discs[:, None, None, 2] - placed[None, :, :, 2]
+            valid = ok[:, None, None] & placed_ok[None]
+            return jnp.min(jnp.where(valid, gap, jnp.inf))
+
+        def inside(discs, ok):
+            out = (jnp.abs(discs[:, 0]) + discs[:, 2] > hx) | (jnp.abs(discs[:, 1]) + discs[:, 2] > hy)
+            return ~jnp.any(out & ok)
+
+        kf = jax.random.split(key_first, 3)
+        x0 = jax.random.uniform(kf[0], (), minval=-0.02, maxval=0.02)
+        y0 = jax.random.uniform(kf[1], (), minval=-0.02, maxval=0.02)
+        yaw0 = jax.random.uniform(kf[2], (), minval=-jnp.pi, maxval=jnp.pi)
+        poses = jnp.zeros((n, 3)).at[0].set(jnp.stack([x0, y0, yaw0]))
+        placed = placed.at[0].set(self._placed_discs(slot_object[0], x0, y0, yaw0))
+        placed_ok = placed_ok.at[0].set(self._disc_ok[slot_object[0]])
+        all_ok = inside(placed[0], placed_ok[0])
+
+        for i in range(1, n):  # n is small and static
+            ki = jax.random.split(jax.random.fold_in(key_rest, i), 4)
+            obj = slot_object[i]
+            anchor = jax.random.randint(ki[0], (k_cand,), 0, i)
+            direction = jax.random.uniform(ki[1], (k_cand,), minval=-jnp.pi, maxval=jnp.pi)
+            yaw = jax.random.uniform(ki[2], (k_cand,), minval=-jnp.pi, maxval=jnp.pi)
+            gap = jax.random.uniform(ki[3], (k_cand,), minval=c.gap_m[0], maxval=c.gap_m[1])
+            ok = self._disc_ok[obj]
+
+            def candidate(anchor, direction, yaw, gap):
+                ax, ay = poses[anchor, 0], poses[anchor, 1]
+                ux, uy = jnp.cos(direction), jnp.sin(direction)
+
+                def clear_at(r):
+                    discs = self._placed_discs(obj, ax + r * ux, ay + r * uy, yaw)
+                    return clearance(discs, ok, placed, placed_ok)
+
+                # Walk out from the anchor until the clearance reaches the drawn gap
+                # (bisection on r; clearance grows with r once clear of the pack).
+                lo, hi = jnp.float32(0.0), jnp.float32(0.6)
+
+                def bisect(_, lh):
+                    lo, hi = lh
+                    mid = 0.5 * (lo + hi)
+                    far_enough = clear_at(mid) >= gap
+                    return jnp.where(far_enough, lo, mid), jnp.where(far_enough, mid, hi)
+
+                lo, hi = jax.lax.fori_loop(0, 20, bisect, (lo, hi))
+                x, y = ax + hi * ux, ay + hi * uy
+                discs = self._placed_discs(obj, x, y, yaw)
+                good = (clear_at(hi) >= c.gap_m[0] - 1e-4) & inside(discs, ok)
+                return jnp.stack([x, y, yaw]), good
+
+            cand, good = jax.vmap(candidate)(anchor, direction, yaw, gap)
+            score = jnp.where(good, jnp.hypot(cand[:, 0], cand[:, 1]), jnp.inf)
+            best = jnp.argmin(score)
+            pose = cand[best]
+            all_ok = all_ok & good[best]
+            poses = poses.at[i].set(pose)
+            placed = placed.at[i].set(self._placed_discs(obj, pose[0], pose[1], pose[2]))
+            placed_ok = placed_ok.at[i].set(ok)
+        return slot_object, poses, all_ok
+
+    def _object_qpos(self, qpos, obj, x, y, z, yaw):
+        a = jnp.asarray(self.handles.object_qpos)[obj]
+        value = jnp.stack([x, y, z, jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
+        return jax.lax.dynamic_update_slice(qpos, value.astype(qpos.dtype), (a,))
+
+    def _settle(self, d, seconds):
+        n = max(1, int(round(seconds / float(self.model.opt.timestep))))
+        return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(self.mx, dd), d)
+
+    def reset(self, key) -> State:
+        key, k_layout = jax.random.split(key)
+        slot_object, poses, ok = self._sample_layout(k_layout)
+        qpos = self._d0.qpos
+        for i in range(int(self.config.num_objects)):
+            qpos = self._object_qpos(qpos, slot_object[i], poses[i, 0], poses[i, 1], 0.0005, poses[i, 2])
+        d = self._settle(self._d0.replace(qpos=qpos), self.config.settle_s)
+        state = State(
+            data=d,
+            slot_object=slot_object,
+            present=jnp.ones(int(self.config.num_objects), bool),
+            placement_ok=ok,
+            key=key,
+            attempts=jnp.int32(0),
+        )
+        return state.replace(present=self._present(state))
+
+    def _present(self, state):
+        hx, hy = self.config.workspace_half_extent_m
+        pos = state.data.xpos[self._object_body[state.slot_object]]
+        return (jnp.abs(pos[:, 0]) < hx + 0.1) & (jnp.abs(pos[:, 1]) < hy + 0.1) & (pos[:, 2] > -0.05) & (pos[:, 2] < 0.3)
+
+    # ------------------------------------------------------------------ camera
+    def _camera_rays(self):
+        k = self.intrinsics
+        v, u = np.mgrid[0 : k.height, 0 : k.width].astype(np.float32)
+        # Directions with unit z in the camera frame: mjx.ray's distance is then the depth.
+        dirs_cam = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], -1)
+        R = np.asarray(self.T_world_camera)[:3, :3]
+        return jnp.asarray(dirs_cam.reshape(-1, 3) @ R.T, jnp.float32)
+
+    def _slot_of_geom(self, state, geom):
+        body = self._geom_slot_body[jnp.maximum(geom, 0)]
+        match = (body[..., None] == self._object_body[state.slot_object]) & state.present
+        slot = jnp.argmax(match, -1) + 1
+        return jnp.where((geom >= 0) & jnp.any(match, -1), slot, 0).astype(jnp.int32)
+
+    def _cast(self, state, dirs):
+        origin = self.T_world_camera[:3, 3]
+        groups = tuple(int(g in (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)) for g in range(6))
+        dist, geom = jax.vmap(lambda v: mjx.ray(self.mx, state.data, origin, v, geomgroup=groups))(dirs)
+        return dist, geom
+
+    def observe(self, state: State, key=None):
+        """-> depth (H, W) float32 metres along the optical axis (0 = no return), and
+        segmentation (H, W) int32 slot ids (0 = table). ``key`` draws the optional depth
+        noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``)."""
+        k, c = self.intrinsics, self.config
+        dist, geom = self._cast(state, self._rays)
+        depth = jnp.where(dist >= 0, dist, 0.0).reshape(k.height, k.width)
+        seg = self._slot_of_geom(state, geom).reshape(k.height, k.width)
+        if key is not None and (c.depth_noise_std_m > 0 or c.depth_hole_fraction > 0):
+            kn, kh = jax.random.split(key)
+            depth = depth + c.depth_noise_std_m * jax.random.normal(kn, depth.shape)
+            depth = jnp.where(jax.random.uniform(kh, depth.shape) < c.depth_hole_fraction, 0.0, depth)
+        return depth.astype(jnp.float32), seg
+
+    def slot_at_pixel(self, state, u, v):
+        """Slot id (0 = table / nothing) seen through pixel (u, v) (one ray)."""
+        k = self.intrinsics
+        d = jnp.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, jnp.ones_like(u)])
+        R = self.T_world_camera[:3, :3]
+        _, geom = self._cast(state, (R @ d)[None])
+        return self._slot_of_geom(state, geom)[0]
+
+    # ------------------------------------------------------------------ grasping
+    def grasp_command(self, grasp: planner_lib.Grasp) -> ge.GraspCommand:
+        """A planner grasp in this camera's pixels -> world-frame TCP command."""
+        pose = camera_lib.grasp_to_world(grasp.u, grasp.v, grasp.angle, grasp.depth, self.intrinsics, self.T_world_camera)
+        z = jnp.maximum(pose.position[2] - self.config.grasp_depth_offset_m, self.config.min_grasp_height_m)
+        return ge.GraspCommand(pose.position[0], pose.position[1], z, pose.yaw, grasp.width)
+
+    def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None):
+        """Executes ``grasp``; target = the object under the grasp centre unless given.
+
+        -> (new state, StepInfo). A success parks the target; the arm returns home and the
+        scene settles for ``after_attempt_settle_s``.
+        """
+        if target_slot is None:
+            target_slot = self.slot_at_pixel(state, grasp.u, grasp.v)
+        target_slot = jnp.asarray(target_slot, jnp.int32)
+        has_target = (target_slot > 0) & state.present[jnp.maximum(target_slot - 1, 0)]
+        target_obj = state.slot_object[jnp.maximum(target_slot - 1, 0)]
+        command = self.grasp_command(grasp)
+        d_after, info = self._execute(state.data, command, target_obj)
+        attempted = grasp.valid
+        d = jax.tree_util.tree_map(lambda a, b: jnp.where(attempted, a, b), d_after, state.data)
+        success = attempted & has_target & info.success
+        # The attempt is over: the arm goes home open; a grasped target leaves the scene.
+        d = ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2)
+        park = jnp.asarray([scene.parking_position(i) for i in range(len(self.object_names))], jnp.float32)
+        parked = self._object_qpos(d.qpos, target_obj, park[target_obj, 0], park[target_obj, 1], 0.001, jnp.float32(0.0))
+        dof = jnp.asarray(self.handles.object_dof)[target_obj]
+        parked_vel = jax.lax.dynamic_update_slice(d.qvel, jnp.zeros(6, d.qvel.dtype), (dof,))
+        d = d.replace(qpos=jnp.where(success, parked, d.qpos), qvel=jnp.where(success, parked_vel, d.qvel))
+        d = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(attempted, a, b), self._settle(d, self.config.after_attempt_settle_s), d
+        )
+        new_state = state.replace(data=d, attempts=state.attempts + 1)
+        new_state = new_state.replace(present=self._present(new_state) & ~(success & (jnp.arange(state.present.shape[0]) == target_slot - 1)))
+        reason = jnp.where(
+            ~attempted, INVALID_GRASP, jnp.where(~has_target & (info.reason != ge.UNREACHABLE), NO_TARGET, info.reason)
+        )
+        reason = jnp.where(success, ge.OK, jnp.where(reason == ge.OK, ge.MISSED, reason)).astype(jnp.int32)
+        step_info = StepInfo(
+            success=success,
+            reason=reason,
+            target_slot=jnp.where(has_target, target_slot, 0),
+            target_object=jnp.where(has_target, target_obj, -1),
+            lift_m=jnp.where(attempted, info.lift_m, 0.0),
+            sim_time_s=jnp.where(attempted, info.sim_time_s, 0.0),
+        )
+        return new_state, step_info
+
+
+def make(**overrides) -> ClutterEnv:
+    c = default_config()
+    unknown = set(overrides) - set(c.keys())
+    if unknown:
+        raise ValueError(f"unknown ur5_clutter option(s) {sorted(unknown)}; known: {sorted(c.keys())}")
+    for k, v in overrides.items():
+        if isinstance(c[k], ml_collections.ConfigDict):
+            c[k].update(v)
+        else:
+            c[k] = tuple(v) if isinstance(v, list) and k != "object_set" else v
+    return ClutterEnv(c)

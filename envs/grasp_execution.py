@@ -1,0 +1,239 @@
+"""Top-down grasp execution on the MJX UR5: IK waypoints, one jitted ``lax.scan``.
+
+A grasp command is a world-frame top-down pose of the **tool centre point** (TCP, between
+the finger tips): ``x, y, z`` (metres), ``yaw`` (radians, the closing direction in the
+table plane; the gripper is symmetric, so yaw and yaw + pi are the same grasp and the IK
+takes whichever keeps the wrist nearer its current angle) and ``width`` (metres, opening
+before closing, capped at the 85 mm stroke).
+
+How a pose becomes joint targets: TCP pose -> flange pose (flange z straight down, flange x
+along the closing direction, ``TCP_OFFSET_M`` above the TCP) -> base frame (the base is
+translated by ``scene.ROBOT_BASE``, not rotated) -> analytic IK, the branch nearest the last
+command -> position-servo targets.
+
+An attempt: the arm is placed at the pre-grasp pose above the target, fingers open (it
+reaches there through free space above the clutter: that transit is not simulated); then,
+in simulated time, settle, descend along a straight vertical line (guarded: the command
+never leads the measured TCP by more than ``guard_lead_m``, as a force-limited robot stops
+on contact), dwell, close, lift, hold. Failure reasons:
+
+- ``unreachable``: no IK solution for the pre-grasp, grasp or lift pose (nothing moves);
+- ``blocked``: the guarded descent stopped, or after the dwell the TCP is still more than
+  ``block_tolerance_m`` above the grasp depth; the gripper then lifts without closing;
+- ``slipped``: both pads touched the target when closing ended, but not at the end;
+- ``missed``: anything else that is not a success (closed on air or on another object).
+
+Success: at the end the target is at least ``min_lift_m`` higher than before and both
+pads touch it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from envs import gripper, scene, ur5
+
+REASONS = ("ok", "unreachable", "blocked", "missed", "slipped")
+OK, UNREACHABLE, BLOCKED, MISSED, SLIPPED = range(len(REASONS))
+HOME_TCP = (-0.25, -0.40, 0.40)  # world; outside the camera's view of the workspace
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspSchedule:
+    """Phase durations (seconds) and motion parameters of one attempt."""
+
+    settle_s: float = 0.08
+    descend_s: float = 0.32
+    dwell_s: float = 0.12
+    close_s: float = 0.28
+    lift_s: float = 0.36
+    hold_s: float = 0.12
+    approach_height_m: float = 0.12  # pre-grasp TCP height above the grasp point
+    lift_height_m: float = 0.18
+    min_lift_m: float = 0.10
+    stop_penetration_m: float = 0.002
+    block_tolerance_m: float = 0.008
+    control_substeps: int = 2  # physics steps per IK / servo update
+
+    def phase_ends(self):
+        ends = np.cumsum([self.settle_s, self.descend_s, self.dwell_s, self.close_s, self.lift_s, self.hold_s])
+        return tuple(float(e) for e in ends)
+
+
+@struct.dataclass
+class GraspCommand:
+    """World-frame top-down TCP grasp; every field a scalar (or batched with vmap)."""
+
+    x: jax.Array
+    y: jax.Array
+    z: jax.Array
+    yaw: jax.Array
+    width: jax.Array
+
+
+@struct.dataclass
+class GraspInfo:
+    success: jax.Array  # bool
+    reason: jax.Array  # int32 index into REASONS
+    lift_m: jax.Array  # how far the target rose, metres
+    sim_time_s: jax.Array
+    # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z).
+    trace: tuple = ()
+
+
+def flange_pose_in_base(x, y, z, yaw):
+    """(4, 4) flange pose in the robot's base frame for a top-down TCP pose in the world."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    zero, one = jnp.zeros_like(c), jnp.ones_like(c)
+    # Columns: flange x = closing direction, y = z cross x, z = straight down.
+    R = jnp.stack([jnp.stack([c, s, zero]), jnp.stack([s, -c, zero]), jnp.stack([zero, zero, -one])], 1)
+    p = jnp.stack([x - scene.ROBOT_BASE[0], y - scene.ROBOT_BASE[1], z + gripper.TCP_OFFSET_M - scene.ROBOT_BASE[2]])
+    return jnp.concatenate([jnp.concatenate([R, p[:, None]], 1), jnp.array([[0.0, 0.0, 0.0, 1.0]])], 0)
+
+
+def topdown_ik(x, y, z, yaw, q_reference):
+    """Joint angles (6,) for a top-down TCP pose (world), the solution for yaw or yaw + pi
+    nearest ``q_reference``; and whether the pose is reachable."""
+    qa, oka = ur5.inverse_kinematics(flange_pose_in_base(x, y, z, yaw), q_reference)
+    qb, okb = ur5.inverse_kinematics(flange_pose_in_base(x, y, z, yaw + jnp.pi), q_reference)
+    cost_a = jnp.where(oka, jnp.sum((qa - q_reference) ** 2), jnp.inf)
+    cost_b = jnp.where(okb, jnp.sum((qb - q_reference) ** 2), jnp.inf)
+    return jnp.where(cost_a <= cost_b, qa, qb), oka | okb
+
+
+def tcp_pose(q):
+    """World TCP position (3,) and closing-direction yaw for arm angles q (6,)."""
+    T = ur5.forward_kinematics_jnp(q)
+    p = T[:3, 3] + gripper.TCP_OFFSET_M * T[:3, 2] + jnp.asarray(scene.ROBOT_BASE)
+    return p, jnp.arctan2(T[1, 0], T[0, 0])
+
+
+def home_configuration() -> np.ndarray:
+    q, ok = topdown_ik(*[jnp.float32(v) for v in HOME_TCP], jnp.float32(0.0), jnp.asarray(scene.Q_NOMINAL, jnp.float32))
+    assert bool(ok), "home pose must be reachable"
+    return np.asarray(q)
+
+
+def place_arm(d: mjx.Data, handles: scene.SceneHandles, q, half_opening) -> mjx.Data:
+    """Teleports the arm to ``q`` and the fingers to ``half_opening``, at rest, with the
+    servos commanding that pose."""
+    arm = jnp.asarray(handles.arm_qpos)
+    fingers = jnp.asarray(handles.finger_qpos)
+    qpos = d.qpos.at[arm].set(q).at[fingers].set(half_opening)
+    # Arm and finger joints are hinges/slides: their dof addresses equal their qpos ones.
+    qvel = d.qvel.at[arm].set(0.0).at[fingers].set(0.0)
+    ctrl = d.ctrl.at[:6].set(q).at[handles.gripper_actuator].set(half_opening)
+    return d.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+
+
+def _touching(d: mjx.Data, geom_body, pad, body):
+    """Whether geom ``pad`` is in contact (within 1 mm) with any geom of ``body``."""
+    # MJX's JAX implementation keeps a fixed-size contact list (inactive ones far apart).
+    g, dist = d._impl.contact.geom, d._impl.contact.dist
+    b0, b1 = geom_body[g[:, 0]], geom_body[g[:, 1]]
+    hit = ((g[:, 0] == pad) & (b1 == body)) | ((g[:, 1] == pad) & (b0 == body))
+    return jnp.any(hit & (dist < 1e-3))
+
+
+def _site_yaw(d, site):
+    R = d.site_xmat[site].reshape(3, 3)
+    return jnp.arctan2(R[1, 0], R[0, 0])
+
+
+def make_grasp_executor(
+    mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule(), record: bool = False
+):
+    """-> ``execute(d, command, target) -> (d, GraspInfo)``; pure, jit- and vmap-able.
+
+    ``target`` is the index (into ``handles.object_body``) of the object the grasp is for.
+    """
+    dt = float(mx.opt.timestep) * schedule.control_substeps
+    ends = schedule.phase_ends()
+    t_settle, t_descend, t_dwell, t_close, t_lift, _ = ends
+    n_control = int(round(ends[-1] / dt))
+    k_check = int(round(t_dwell / dt)) - 1
+    k_closed = int(round(t_close / dt)) - 1
+    geom_body = jnp.asarray(handles.geom_body)
+    object_qpos = jnp.asarray(handles.object_qpos)
+    object_body = jnp.asarray(handles.object_body)
+    pad_l, pad_r = handles.pad_geoms
+    gripper_geoms = jnp.asarray(handles.pad_geoms + (handles.palm_geom,))
+
+    def _gripper_pressing(d, depth):
+        g, dist = d._impl.contact.geom, d._impl.contact.dist
+        involved = jnp.any(g[:, :, None] == gripper_geoms, axis=(1, 2))
+        return jnp.any(involved & (dist < -depth))
+
+    def smooth(t, start, end):
+        s = jnp.clip((t - start) / (end - start), 0.0, 1.0)
+        return 0.5 - 0.5 * jnp.cos(jnp.pi * s)
+
+    def execute(d: mjx.Data, command: GraspCommand, target):
+        x, y, z, yaw = command.x, command.y, command.z, command.yaw
+        half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
+        z_pre = z + schedule.approach_height_m
+        z_lift = z + schedule.lift_height_m
+        q_ref = jnp.asarray(scene.Q_NOMINAL, d.qpos.dtype)
+        q_pre, ok_pre = topdown_ik(x, y, z_pre, yaw, q_ref)
+        _, ok_grasp = topdown_ik(x, y, z, yaw, q_pre)
+        _, ok_lift = topdown_ik(x, y, z_lift, yaw, q_pre)
+        reachable = ok_pre & ok_grasp & ok_lift
+        body = object_body[target]
+        target_z0 = d.qpos[object_qpos[target] + 2]
+        d_start = scene.forward(mx, place_arm(d, handles, q_pre, half_open))
+
+        def control_step(carry, k):
+            d, q_cmd, blocked, z_stop, held_after_close = carry
+            t = k * dt
+            tcp_z = d.site_xpos[handles.tcp_site, 2]
+            ahead = t + ur5.SERVO_LAG_S
+            z_nominal = jnp.where(
+                ahead < t_dwell,
+                z_pre + (z - z_pre) * smooth(ahead, t_settle, t_descend),
+                z + (z_lift - z) * smooth(ahead, t_close, t_lift),
+            )
+            pressed = (t < t_dwell) & ~blocked & _gripper_pressing(d, schedule.stop_penetration_m)
+            z_stop = jnp.where(pressed, tcp_z, z_stop)
+            blocked = blocked | pressed | ((k == k_check) & (tcp_z - z > schedule.block_tolerance_m))
+            z_cmd = jnp.where(blocked, jnp.maximum(z_nominal, z_stop), z_nominal)
+            closing = (t >= t_dwell) & ~blocked
+            grip = jnp.where(
+                closing,
+                half_open + (gripper.CLOSED_TARGET_M - half_open) * smooth(t, t_dwell, t_close),
+                half_open,
+            )
+            q_new, ok = topdown_ik(x, y, z_cmd, yaw, q_cmd)
+            q_cmd = jnp.where(ok, q_new, q_cmd)
+            d = d.replace(ctrl=d.ctrl.at[:6].set(q_cmd).at[handles.gripper_actuator].set(grip))
+            d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(mx, dd), d)
+            holding = _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)
+            held_after_close = jnp.where(k == k_closed, holding, held_after_close)
+            return (d, q_cmd, blocked, z_stop, held_after_close), (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd) if record else None
+
+        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False))
+        (d_end, _, blocked, _, held_after_close), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
+        lift = d_end.qpos[object_qpos[target] + 2] - target_z0
+        holding = _touching(d_end, geom_body, pad_l, body) & _touching(d_end, geom_body, pad_r, body)
+        success = reachable & ~blocked & holding & (lift >= schedule.min_lift_m)
+        reason = jnp.where(
+            ~reachable,
+            UNREACHABLE,
+            jnp.where(blocked, BLOCKED, jnp.where(success, OK, jnp.where(held_after_close, SLIPPED, MISSED))),
+        ).astype(jnp.int32)
+        d_out = jax.tree_util.tree_map(lambda a, b: jnp.where(reachable, a, b), d_end, d)
+        info = GraspInfo(
+            success=success,
+            reason=reason,
+            lift_m=jnp.where(reachable, lift, 0.0),
+            sim_time_s=jnp.where(reachable, n_control * dt, 0.0),
+            trace=trace if record else (),
+        )
+        return d_out, info
+
+    return execute

@@ -1,0 +1,72 @@
+"""A parallel-jaw gripper like the Robotiq 2F-85, as MJCF, for the UR5's flange.
+
+Frames: the gripper body coincides with the UR5 flange (DH frame 6): local z points out of
+the flange (straight down in a top-down grasp), local x is the **closing direction** (the
+two pads move along +-x). The **tool centre point** (site ``tcp``) lies on the z axis
+between the finger tips, ``TCP_OFFSET_M`` from the flange.
+
+Both fingers are slide joints, range ``0 .. STROKE_M / 2`` each (the joint value is half
+the opening); an equality constraint ties the right finger to the left one, so one position
+actuator (``gripper``, control = half the opening, metres) drives them symmetrically and
+squeezes an object with half its force limit from each side, the way the 2F-85's linkage
+centres what it holds. Primitive geoms only: two box pads and a box palm.
+"""
+
+from __future__ import annotations
+
+STROKE_M = 0.085
+PAD_WIDTH_M = 0.022  # across the closing direction
+PAD_THICKNESS_M = 0.009  # along the closing direction
+FINGER_LENGTH_M = 0.045  # along the approach axis
+TCP_OFFSET_M = 0.15  # flange -> between the finger tips
+PALM_HALF_SIZE = (0.055, 0.03, (TCP_OFFSET_M - FINGER_LENGTH_M) / 2)
+PALM_MASS_KG = 0.9  # the 2F-85 weighs about 0.9 kg
+FINGER_MASS_KG = 0.05
+# Commanded half-opening when closing: past fully closed, so a thin object is still
+# squeezed by ``GRIP_KP * (q - CLOSED_TARGET_M)``, capped at ``GRIP_FORCE_N``.
+CLOSED_TARGET_M = -0.012
+GRIP_KP = 3000.0  # N / m
+GRIP_FORCE_N = 70.0  # actuator force limit: about 35 N per pad
+PAD_FRICTION = 1.0  # rubber pads
+
+GEOM_GROUP = 2  # robot geoms; the camera's rays see groups 0 (table) and 1 (objects)
+
+
+def gripper_mjcf(indent: str = "") -> str:
+    """``<body>`` of the gripper, to be placed inside the flange body."""
+    t, w, L, tcp = PAD_THICKNESS_M, PAD_WIDTH_M, FINGER_LENGTH_M, TCP_OFFSET_M
+    hx, hy, hz = PALM_HALF_SIZE
+    pad_z = tcp - L / 2
+    # Stiffer contacts than MuJoCo's default (time constant 8 ms = 2 steps, the stiffest
+    # that stays stable) so a 35 N squeeze sinks the pads ~1 mm, not ~2.5.
+    common = (
+        f'contype="1" conaffinity="1" group="{GEOM_GROUP}" condim="3" friction="{PAD_FRICTION} 0.005 0.0001" '
+        'solref="0.008 1" solimp="0.95 0.99 0.001"'
+    )
+    finger_joint = 'type="slide" range="0 {r}" damping="20" armature="0.05" limited="true"'.format(r=STROKE_M / 2)
+    lines = [
+        '<body name="gripper" gravcomp="1">',
+        f'  <geom name="palm" type="box" size="{hx} {hy} {hz}" pos="0 0 {hz}" mass="{PALM_MASS_KG}" {common} rgba="0.2 0.2 0.2 1"/>',
+        f'  <site name="tcp" pos="0 0 {tcp}" size="0.004"/>',
+        '  <body name="finger_l" gravcomp="1">',
+        f'    <joint name="finger_l" axis="1 0 0" {finger_joint}/>',
+        f'    <geom name="pad_l" type="box" size="{t / 2} {w / 2} {L / 2}" pos="{t / 2} 0 {pad_z}" mass="{FINGER_MASS_KG}" {common} rgba="0.1 0.1 0.1 1"/>',
+        "  </body>",
+        '  <body name="finger_r" gravcomp="1">',
+        f'    <joint name="finger_r" axis="-1 0 0" {finger_joint}/>',
+        f'    <geom name="pad_r" type="box" size="{t / 2} {w / 2} {L / 2}" pos="{-t / 2} 0 {pad_z}" mass="{FINGER_MASS_KG}" {common} rgba="0.1 0.1 0.1 1"/>',
+        "  </body>",
+        "</body>",
+    ]
+    return "\n".join(indent + line for line in lines)
+
+
+def gripper_equality_and_actuator() -> tuple[str, str, str]:
+    """(``<contact>``, ``<equality>``, ``<actuator>``) children for the gripper."""
+    contact = '<exclude body1="finger_l" body2="finger_r"/>'
+    equality = '<joint joint1="finger_r" joint2="finger_l" polycoef="0 1 0 0 0" solref="0.008 1"/>'
+    actuator = (
+        f'<position name="gripper" joint="finger_l" kp="{GRIP_KP}" ctrlrange="{CLOSED_TARGET_M} {STROKE_M / 2}" '
+        f'forcelimited="true" forcerange="{-GRIP_FORCE_N} {GRIP_FORCE_N}"/>'
+    )
+    return contact, equality, actuator

@@ -1,0 +1,143 @@
+"""The MJX world: workbench, UR5 with gripper, and free objects, assembled as MJCF in code.
+
+World frame: z up, origin on the workbench top at the centre of the workspace (the table
+is the plane z = 0). The UR5's base stands on the table at ``ROBOT_BASE`` with the same
+orientation as the world. Objects that are not in the current scene wait at parking spots
+far outside the workspace and the camera's view (their collisions are culled by MJX's
+``max_geom_pairs`` nearest-pair selection, so they cost little).
+
+Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
+- 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
+  the stiff arm servos stay stable at a step twice MuJoCo's default.
+- Newton solver, 6 iterations / 6 line-search steps, pyramidal friction cones, condim 3:
+  enough to hold a 0.45 kg object in two 35 N pad contacts without creep over a lift,
+  at a fraction of the cost of elliptic cones or more iterations.
+- ``max_geom_pairs`` / ``max_contact_points`` cap the narrow phase and the constraint count
+  (MJX pays for every candidate pair in every world, touching or not).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from envs import gripper, objects, ur5
+
+ROBOT_BASE = (-0.45, 0.0, 0.0)
+PARKING_ORIGIN = (3.0, 3.0)  # object i parks at (3 + 0.5 i, 3) on the (infinite) table plane
+PARKING_STEP_M = 0.5
+TABLE_GEOM_GROUP = 0
+OBJECT_GEOM_GROUP = 1
+# The arm's nominal posture (shoulder on the base's +y side, elbow up, wrist down), used to
+# pick among the eight IK branches.
+Q_NOMINAL = np.array([0.0, -1.98, -1.55, 1.96, -1.57, 1.57])
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsOptions:
+    timestep: float = 0.004
+    iterations: int = 6
+    ls_iterations: int = 6
+    max_contact_points: int = 48
+    max_geom_pairs: int = 32
+
+
+def forward(mx, d):
+    """``mjx.forward`` inside a one-trip loop whose trip count XLA cannot see.
+
+    Why: on XLA's CPU backend a lone ``mjx.forward`` / ``mjx.step`` at the top level of a
+    jitted function ran ~1000x slower (3.5 s) than the same call inside a loop (2 ms)
+    (mujoco-mjx 3.17, jax 0.10; measured in this repo). Harmless on GPU.
+    """
+    one = 1 + (d.time < -1.0).astype(jnp.int32)  # always 1, but not a compile-time constant
+    return jax.lax.fori_loop(0, one, lambda _, dd: mjx.forward(mx, dd), d)
+
+
+def parking_position(i: int) -> tuple:
+    return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], 0.0)
+
+
+def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions()) -> str:
+    """Complete MJCF of the workbench, robot and ``object_specs`` (all parked)."""
+    contact, equality, grip_actuator = gripper.gripper_equality_and_actuator()
+    bodies = "\n".join(
+        objects.object_mjcf(spec, f"obj{i}_{spec.name}", parking_position(i), geom_group=OBJECT_GEOM_GROUP)
+        for i, spec in enumerate(object_specs)
+    )
+    return f"""<mujoco model="idt_ur5_clutter">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{physics.timestep}" iterations="{physics.iterations}" ls_iterations="{physics.ls_iterations}"
+          solver="Newton" integrator="Euler" cone="pyramidal" jacobian="dense" gravity="0 0 -9.81"/>
+  <custom>
+    <numeric name="max_contact_points" data="{physics.max_contact_points}"/>
+    <numeric name="max_geom_pairs" data="{physics.max_geom_pairs}"/>
+  </custom>
+  <asset>
+    <!-- mjx.ray needs at least one material in the model (see DESIGN section 8). -->
+    <material name="table" rgba="0.75 0.7 0.6 1"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 2" dir="0 0 -1" directional="true"/>
+    <geom name="table" type="plane" size="0 0 0.05" material="table" group="{TABLE_GEOM_GROUP}" friction="0.5 0.005 0.0001"/>
+{ur5.arm_mjcf(ROBOT_BASE, gripper.gripper_mjcf())}
+{bodies}
+  </worldbody>
+  <contact>
+    {contact}
+  </contact>
+  <equality>
+    {equality}
+  </equality>
+  <actuator>
+{ur5.arm_actuators()}
+    {grip_actuator}
+  </actuator>
+</mujoco>"""
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneHandles:
+    """Static indices into the compiled model (Python ints / tuples; safe to close over)."""
+
+    arm_qpos: tuple
+    finger_qpos: tuple  # (left, right)
+    object_qpos: tuple  # qpos address of each object's free joint (7 values: pos, quat)
+    object_dof: tuple  # qvel address of each object's free joint (6 values)
+    object_body: tuple
+    geom_body: tuple  # body id of every geom
+    pad_geoms: tuple  # (left pad, right pad)
+    palm_geom: int
+    tcp_site: int
+    gripper_actuator: int
+    object_names: tuple
+    object_rest_z: tuple  # body z when resting in the stable pose (0: frames sit on the table)
+
+
+def compile_scene(object_specs, physics: PhysicsOptions = PhysicsOptions()):
+    """-> (mujoco.MjModel, SceneHandles)."""
+    model = mujoco.MjModel.from_xml_string(scene_xml(object_specs, physics))
+
+    def jid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+    names = [f"obj{i}_{spec.name}" for i, spec in enumerate(object_specs)]
+    handles = SceneHandles(
+        arm_qpos=tuple(int(model.jnt_qposadr[jid(f"ur5_joint{k + 1}")]) for k in range(6)),
+        finger_qpos=(int(model.jnt_qposadr[jid("finger_l")]), int(model.jnt_qposadr[jid("finger_r")])),
+        object_qpos=tuple(int(model.jnt_qposadr[jid(n)]) for n in names),
+        object_dof=tuple(int(model.jnt_dofadr[jid(n)]) for n in names),
+        object_body=tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names),
+        geom_body=tuple(int(b) for b in model.geom_bodyid),
+        pad_geoms=tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("pad_l", "pad_r")),
+        palm_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "palm"),
+        tcp_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp"),
+        gripper_actuator=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "gripper"),
+        object_names=tuple(spec.name for spec in object_specs),
+        object_rest_z=tuple(0.0 for _ in object_specs),
+    )
+    return model, handles
