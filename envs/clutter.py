@@ -41,7 +41,8 @@ INVALID_GRASP, NO_TARGET = len(ge.REASONS), len(ge.REASONS) + 1
 
 
 def default_config() -> ml_collections.ConfigDict:
-    c = ml_collections.ConfigDict()
+    # Not type-safe: object_set takes a set name or a list of object names.
+    c = ml_collections.ConfigDict(type_safe=False)
     c.object_set = "exp1"  # "exp1", "exp2", or a list of object names
     c.num_objects = 5
     c.workspace_half_extent_m = (0.16, 0.12)  # placement area around the world origin

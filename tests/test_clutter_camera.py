@@ -1,0 +1,90 @@
+"""The clutter env's ray-cast camera and config checks (the scene sampler's tests are in
+the issue-5 follow-up; its CPU compile is too slow for this suite today)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs import clutter, scene
+
+
+@pytest.fixture(scope="module")
+def env():
+    return envs.make("ur5_clutter", object_set=["red_block", "board_eraser"], num_objects=2, image_width=64, image_height=48)
+
+
+def _state_with(env, poses):
+    """A State with object i of the set at (x, y, yaw) resting on the table."""
+    qpos = env._d0.qpos
+    for i, (x, y, yaw) in enumerate(poses):
+        qpos = env._object_qpos(qpos, i, jnp.float32(x), jnp.float32(y), jnp.float32(0.0), jnp.float32(yaw))
+    d = scene.forward(env.mx, env._d0.replace(qpos=qpos))
+    n = len(poses)
+    return clutter.State(
+        data=d,
+        slot_object=jnp.arange(n, dtype=jnp.int32),
+        present=jnp.ones(n, bool),
+        placement_ok=jnp.array(True),
+        key=jax.random.PRNGKey(0),
+        attempts=jnp.int32(0),
+    )
+
+
+def test_depth_and_segmentation_of_known_boxes(env):
+    state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
+    depth, seg = jax.jit(env.observe)(state)
+    depth, seg = np.asarray(depth), np.asarray(seg)
+    k = env.intrinsics
+    h_cam = env.config.camera_height_m
+    # The centre pixel looks at the block's top (5 cm high): depth = camera height - 5 cm.
+    u, v = int(round(k.cx)), int(round(k.cy))
+    assert seg[v, u] == 1
+    assert abs(depth[v, u] - (h_cam - 0.05)) < 1e-3
+    # The eraser (slot 2, 35 mm high) around its centre's pixel.
+    ue, ve = k.fx * 0.1 / h_cam + k.cx, k.fy * 0.05 / h_cam + k.cy  # world -y is image +v
+    assert seg[int(round(ve)), int(round(ue))] == 2
+    assert abs(depth[int(round(ve)), int(round(ue))] - (h_cam - 0.035)) < 1e-3
+    # Pixels that see no object read the table, id 0.
+    table = seg == 0
+    assert table.sum() > 0.8 * seg.size
+    np.testing.assert_allclose(depth[table], h_cam, atol=1e-3)
+    # Slot masks have about the right area (block 50 x 50 mm seen from 0.6 m).
+    px_m = (h_cam - 0.05) / k.fx
+    assert abs((seg == 1).sum() * px_m**2 - 0.05 * 0.05) < 0.4 * 0.05 * 0.05
+
+
+def test_grasp_command_maps_pixels_to_the_world(env):
+    from idt_jax import planner
+
+    k = env.intrinsics
+    g = planner.Grasp(
+        u=jnp.float32(k.cx), v=jnp.float32(k.cy), angle=jnp.float32(0.0), width=jnp.float32(0.07),
+        depth=jnp.float32(env.config.camera_height_m - 0.02), quality=jnp.float32(0), valid=jnp.array(True),
+        branch=jnp.int32(0), reason=jnp.int32(0), free_ratio=jnp.float32(0),
+    )
+    c = env.grasp_command(g)
+    np.testing.assert_allclose([float(c.x), float(c.y), float(c.z)], [0.0, 0.0, 0.02], atol=1e-4)
+    assert abs(float(c.yaw)) < 1e-5  # image +u is world +x
+    assert env.planner_config().intrinsics.width == 64
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (dict(object_set="exp3"), "unknown object set"),
+        (dict(object_set=["apple", "pear"]), "unknown object"),
+        (dict(num_objects=11), "only 10 objects"),
+        (dict(object_set="exp2", num_objects=14, workspace_half_extent_m=(0.1, 0.1)), "do not fit"),
+        (dict(colour="red"), "unknown ur5_clutter option"),
+    ],
+)
+def test_bad_configs_raise_clear_errors(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        envs.make("ur5_clutter", **overrides)
+
+
+def test_unknown_env_name():
+    with pytest.raises(ValueError, match="unknown environment"):
+        envs.make("ur10_clutter")
