@@ -106,7 +106,7 @@ class ClutterEnv:
         m = max(len(x) for x in discs)
         self._discs = jnp.asarray(np.stack([np.pad(x, ((0, m - len(x)), (0, 0))) for x in discs]), jnp.float32)
         self._disc_ok = jnp.asarray(np.stack([np.arange(m) < len(x) for x in discs]))
-        self._geom_slot_body = jnp.asarray(self.handles.geom_body)
+        self._geom_body = jnp.asarray(self.handles.geom_body)
         self._object_body = jnp.asarray(self.handles.object_body)
         self._d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
         self._rays = self._camera_rays()
@@ -256,7 +256,7 @@ class ClutterEnv:
         return jnp.asarray(dirs_cam.reshape(-1, 3) @ R.T, jnp.float32)
 
     def _slot_of_geom(self, state, geom):
-        body = self._geom_slot_body[jnp.maximum(geom, 0)]
+        body = self._geom_body[jnp.maximum(geom, 0)]
         match = (body[..., None] == self._object_body[state.slot_object]) & state.present
         slot = jnp.argmax(match, -1) + 1
         return jnp.where((geom >= 0) & jnp.any(match, -1), slot, 0).astype(jnp.int32)

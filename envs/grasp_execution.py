@@ -170,6 +170,9 @@ def make_grasp_executor(
         involved = jnp.any(g[:, :, None] == gripper_geoms, axis=(1, 2))
         return jnp.any(involved & (dist < -depth))
 
+    def held(d, body):
+        return _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)
+
     def smooth(t, start, end):
         s = jnp.clip((t - start) / (end - start), 0.0, 1.0)
         return 0.5 - 0.5 * jnp.cos(jnp.pi * s)
@@ -212,14 +215,14 @@ def make_grasp_executor(
             q_cmd = jnp.where(ok, q_new, q_cmd)
             d = d.replace(ctrl=d.ctrl.at[:6].set(q_cmd).at[handles.gripper_actuator].set(grip))
             d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(mx, dd), d)
-            holding = _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)
+            holding = held(d, body)
             held_after_close = jnp.where(k == k_closed, holding, held_after_close)
             return (d, q_cmd, blocked, z_stop, held_after_close), (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd) if record else None
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False))
         (d_end, _, blocked, _, held_after_close), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
         lift = d_end.qpos[object_qpos[target] + 2] - target_z0
-        holding = _touching(d_end, geom_body, pad_l, body) & _touching(d_end, geom_body, pad_r, body)
+        holding = held(d_end, body)
         success = reachable & ~blocked & holding & (lift >= schedule.min_lift_m)
         reason = jnp.where(
             ~reachable,

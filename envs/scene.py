@@ -115,7 +115,6 @@ class SceneHandles:
     tcp_site: int
     gripper_actuator: int
     object_names: tuple
-    object_rest_z: tuple  # body z when resting in the stable pose (0: frames sit on the table)
 
 
 def compile_scene(object_specs, physics: PhysicsOptions = PhysicsOptions()):
@@ -138,6 +137,5 @@ def compile_scene(object_specs, physics: PhysicsOptions = PhysicsOptions()):
         tcp_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp"),
         gripper_actuator=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "gripper"),
         object_names=tuple(spec.name for spec in object_specs),
-        object_rest_z=tuple(0.0 for _ in object_specs),
     )
     return model, handles
