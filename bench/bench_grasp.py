@@ -38,13 +38,16 @@ def build():
 
 
 def best_time(fn, *args, repeats=3):
-    jax.block_until_ready(fn(*args))  # compile + warm-up
+    """(best of `repeats` timed calls, seconds of the first call: compile + one run)."""
+    t = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - t)
-    return min(times)
+    return min(times), first
 
 
 def _c_worker(args):
@@ -81,15 +84,18 @@ def main():
     d_pre = ge.place_arm(d0, handles, q_pre, 0.04)
     c_rate, cores = c_mujoco_steps_per_s(np.asarray(d_pre.qpos), np.asarray(d_pre.ctrl))
 
+    device = jax.devices()[0].device_kind
+    print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores", flush=True)
     rows = []
     for n in a.worlds:
         batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), d_pre)
         stepper = jax.jit(jax.vmap(lambda d: jax.lax.fori_loop(0, a.steps, lambda _, x: mjx.step(mx, x), d)))
-        t_steps = best_time(stepper, batch)
+        t_steps, first_steps = best_time(stepper, batch)
+        print(f"{n} worlds: {n * a.steps / t_steps:,.0f} MJX steps/s (first call {first_steps:.0f} s)", flush=True)
         yaw = jnp.linspace(-1.5, 1.5, n)
         cmd = ge.GraspCommand(jnp.zeros(n), jnp.zeros(n), jnp.full(n, 0.015), yaw, jnp.full(n, 0.075))
         attempt = jax.jit(jax.vmap(lambda d, c: execute(d, c, 0)))
-        t_attempt = best_time(attempt, batch, cmd)
+        t_attempt, first_attempt = best_time(attempt, batch, cmd)
         _, info = attempt(batch, cmd)
         rows.append(
             dict(
@@ -98,10 +104,14 @@ def main():
                 attempts_per_s=n / t_attempt,
                 attempt_steps_per_s=n * steps_per_attempt / t_attempt,
                 success_rate=float(np.mean(np.asarray(info.success))),
+                first_call_s=dict(steps=first_steps, attempt=first_attempt),
             )
         )
-    device = jax.devices()[0].device_kind
-    print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores; {steps_per_attempt} steps per attempt")
+        print(f"{n} worlds: {n / t_attempt:,.1f} attempts/s (first call {first_attempt:.0f} s)", flush=True)
+        if a.out:
+            with open(a.out, "w") as f:
+                json.dump(dict(device=device, c_mujoco_steps_per_s=c_rate, cores=cores, rows=rows), f, indent=1)
+    print(f"{steps_per_attempt} physics steps per attempt")
     print("| worlds | MJX steps/s | attempts/s | steps/s in attempts | MJX / C MuJoCo | success |")
     print("|---:|---:|---:|---:|---:|---:|")
     for r in rows:
