@@ -53,6 +53,7 @@ def default_config() -> ml_collections.ConfigDict:
     c.image_width = 320
     c.image_height = 240
     c.camera_height_m = 0.65
+    c.ray_chunks = 1  # cast the image in this many sequential passes (memory at many worlds)
     c.depth_noise_std_m = 0.0
     c.depth_hole_fraction = 0.0
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
@@ -143,12 +144,28 @@ class ClutterEnv:
         c, s = jnp.cos(yaw), jnp.sin(yaw)
         return jnp.stack([x + c * d[:, 0] - s * d[:, 1], y + s * d[:, 0] + c * d[:, 1], d[:, 2]], -1)
 
-    def _sample_layout(self, key):
+    def object_mask(self, names) -> np.ndarray:
+        """(len(object_names),) bool: which of this env's objects ``names`` (a set name such
+        as "exp1" or a list of object names) selects, for ``reset(key, object_mask)``."""
+        chosen = objects.resolve_object_set(names if isinstance(names, str) else tuple(names))
+        missing = [o for o in chosen if o not in self.object_names]
+        if missing:
+            raise ValueError(f"objects {missing} are not in this env's object set {self.object_names}")
+        mask = np.isin(np.asarray(self.object_names), np.asarray(chosen))
+        if mask.sum() < int(self.config.num_objects):
+            raise ValueError(f"{names!r} selects {mask.sum()} objects, fewer than num_objects={self.config.num_objects}")
+        return mask
+
+    def _sample_layout(self, key, object_mask=None):
         c = self.config
         n, k_cand = int(c.num_objects), int(c.placement_candidates)
         hx, hy = c.workspace_half_extent_m
         key_objs, key_first, key_rest = jax.random.split(key, 3)
-        slot_object = jax.random.permutation(key_objs, len(self.object_names))[:n].astype(jnp.int32)
+        # n distinct objects, uniformly among those the mask allows.
+        draw = jax.random.uniform(key_objs, (len(self.object_names),))
+        if object_mask is not None:
+            draw = jnp.where(jnp.asarray(object_mask, bool), draw, 2.0)
+        slot_object = jnp.argsort(draw)[:n].astype(jnp.int32)
         m = self._discs.shape[1]
         placed = jnp.zeros((n, m, 3))
         placed_ok = jnp.zeros((n, m), bool)
@@ -224,13 +241,19 @@ class ClutterEnv:
         n = max(1, int(round(seconds / float(self.model.opt.timestep))))
         return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(self.mx, dd), d)
 
-    def reset(self, key) -> State:
+    def reset(self, key, object_mask=None) -> State:
+        """A new settled scene. ``object_mask`` ((len(object_names),) bool, see
+        :meth:`object_mask`) restricts which objects are drawn; it must allow at least
+        ``num_objects`` of them. Jit- and vmap-able over keys."""
         key, k_layout = jax.random.split(key)
-        slot_object, poses, ok = self._sample_layout(k_layout)
-        qpos = self._d0.qpos
+        slot_object, poses, ok = self._sample_layout(k_layout, object_mask)
+        # The barrier keeps the initial Data from being a compile-time constant: XLA's CPU
+        # compiler spent minutes constant-folding the settle loop otherwise (25 s with it).
+        d0 = jax.lax.optimization_barrier(self._d0)
+        qpos = d0.qpos
         for i in range(int(self.config.num_objects)):
             qpos = self._object_qpos(qpos, slot_object[i], poses[i, 0], poses[i, 1], 0.0005, poses[i, 2])
-        d = self._settle(self._d0.replace(qpos=qpos), self.config.settle_s)
+        d = self._settle(d0.replace(qpos=qpos), self.config.settle_s)
         state = State(
             data=d,
             slot_object=slot_object,
@@ -261,18 +284,26 @@ class ClutterEnv:
         slot = jnp.argmax(match, -1) + 1
         return jnp.where((geom >= 0) & jnp.any(match, -1), slot, 0).astype(jnp.int32)
 
-    def _cast(self, state, dirs):
+    def _cast(self, state, dirs, chunks=1):
+        """Rays from the camera centre along ``dirs`` (R, 3) -> distance (R,), geom id (R,).
+
+        ``chunks`` > 1 casts the rays in that many sequential passes: ``mjx.ray`` tests every
+        ray against every geom at once, so one pass over 76,800 pixels x thousands of worlds
+        would hold tens of GB of intermediates."""
         origin = self.T_world_camera[:3, 3]
         groups = tuple(int(g in (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)) for g in range(6))
-        dist, geom = jax.vmap(lambda v: mjx.ray(self.mx, state.data, origin, v, geomgroup=groups))(dirs)
-        return dist, geom
+        cast = jax.vmap(lambda v: mjx.ray(self.mx, state.data, origin, v, geomgroup=groups))
+        if chunks <= 1 or dirs.shape[0] % chunks:
+            return cast(dirs)
+        dist, geom = jax.lax.map(cast, dirs.reshape(chunks, -1, 3))
+        return dist.reshape(-1), geom.reshape(-1)
 
     def observe(self, state: State, key=None):
         """-> depth (H, W) float32 metres along the optical axis (0 = no return), and
         segmentation (H, W) int32 slot ids (0 = table). ``key`` draws the optional depth
         noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``)."""
         k, c = self.intrinsics, self.config
-        dist, geom = self._cast(state, self._rays)
+        dist, geom = self._cast(state, self._rays, int(c.ray_chunks))
         depth = jnp.where(dist >= 0, dist, 0.0).reshape(k.height, k.width)
         seg = self._slot_of_geom(state, geom).reshape(k.height, k.width)
         if key is not None and (c.depth_noise_std_m > 0 or c.depth_hole_fraction > 0):

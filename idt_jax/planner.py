@@ -19,7 +19,9 @@ Then, for every method: the width is the object's extent along the closing line 
 pixels within half a finger pad of that line) plus clearance, capped at the stroke; when the
 object is wider than the stroke along the chosen angle, the planner takes the nearest other
 direction its tile shows free (pca: none) and otherwise returns ``valid=False`` with reason
-``too_wide``. The grasp depth is the object's top plus the insertion depth, never deeper
+``too_wide``; extents are measured on the pixels back-projected with their own depths, so
+the side walls a perspective camera sees do not widen tall objects. The grasp depth is the
+object's top plus the insertion depth (:func:`insertion_depth`), never deeper
 than the table minus a clearance. Invalid grasps keep finite numbers and carry a reason code
 (:data:`REASONS`); nothing in here raises on bad data inside ``jit``.
 
@@ -111,7 +113,8 @@ class PlannerConfig:
       gripper_stroke_m, finger_width_m, finger_thickness_m, finger_length_m: the
         gripper (Robotiq 2F-85-like: 85 mm stroke, 22 mm pads).
       width_clearance_m: added to the object's extent to get the opening.
-      insertion_m: how far below the object's top the finger tips go.
+      insertion_m, insertion_fraction, palm_clearance_m: how far below the object's top
+        the finger tips go (see :func:`insertion_depth`).
       table_clearance_m: finger tips stay this far above the table.
       obstacle_threshold_m: a ring area this much shallower than free space is an obstacle
         (half of the generator's smallest gap).
@@ -136,6 +139,8 @@ class PlannerConfig:
     finger_length_m: float = 0.045
     width_clearance_m: float = 0.01
     insertion_m: float = 0.025
+    insertion_fraction: float = 0.6
+    palm_clearance_m: float = 0.005
     table_clearance_m: float = 0.005
     obstacle_threshold_m: float = 0.025
     min_mask_px: int = 20
@@ -357,16 +362,21 @@ def _free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
     return jnp.zeros(p, bool).at[jnp.asarray(cls)].set(pair_free)
 
 
-def _strip_extent(us, vs, mask, center, angle, half_width_px):
-    """Extent (pixels) of mask pixels along the line through ``center`` at image ``angle``,
-    counting pixels within ``half_width_px`` of that line (the finger pads' footprint)."""
+def _strip_extent(xs, ys, mask, center, angle, half_width, pixel_size):
+    """Extent of mask points along the line through ``center`` at image ``angle``, counting
+    points within ``half_width`` of that line (the finger pads' footprint).
+
+    ``xs``, ``ys`` are the pixels back-projected onto the camera's x-y plane (metres, from
+    each pixel's own depth), so the side walls a perspective camera sees of a tall object
+    land where the walls are instead of widening the object; ``pixel_size`` (metres) is
+    added for the width of the end pixels."""
     d = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
-    du, dv = us - center[0], vs - center[1]
+    du, dv = xs - center[0], ys - center[1]
     along = du * d[0] + dv * d[1]
     across = -du * d[1] + dv * d[0]
-    sel = mask & (jnp.abs(across) <= half_width_px)
+    sel = mask & (jnp.abs(across) <= half_width)
     lo, hi = _masked_min_max(along, sel)
-    return jnp.where(jnp.any(sel), hi - lo + 1.0, 0.0)
+    return jnp.where(jnp.any(sel), hi - lo + pixel_size, 0.0)
 
 
 def _divided_candidates(x, y, mask, box, config, s):
@@ -445,7 +455,6 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     d_obj_mean = jnp.where(n_depth > 0, d_obj_mean, jnp.maximum(background, 0.5))
     px_per_m = k.fx / d_obj_mean
     margin_px = config.margin_m * px_per_m
-    half_pad_px = 0.5 * config.finger_width_m * px_per_m
 
     layout = tiles_lib.IAF17 if method == "idt" else tiles_lib.MAF9
     branch = jnp.int32(BRANCH_BASELINE)
@@ -511,7 +520,11 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     top_depth = jnp.min(jnp.where(chosen_member & ok_w, d_w, jnp.inf))
     top_depth = jnp.where(jnp.isfinite(top_depth), top_depth, d_obj_mean)
     m_per_px = top_depth / k.fx
-    stroke_px = config.gripper_stroke_m / m_per_px
+    # Metric extents: back-project every window pixel with its own depth (holes: the top's).
+    d_metric = jnp.where(ok_w, d_w, top_depth)
+    xs = (us + offset[0] - k.cx) * d_metric / k.fx
+    ys = (vs + offset[1] - k.cy) * d_metric / k.fy
+    center_m = (center + offset - jnp.stack([k.cx, k.cy])) * top_depth / jnp.stack([k.fx, k.fy])
     if class_angles is None:
         candidates = angle[None]
         allowed = jnp.ones(1, bool)
@@ -519,15 +532,16 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         cls = jnp.asarray(datagen.class_angles_rad(class_angles))
         candidates = jnp.concatenate([angle[None], camera_lib.wrap_half_pi(cls + rot)])
         allowed = jnp.concatenate([jnp.ones(1, bool), free_classes])
-    extents = jax.vmap(lambda a: _strip_extent(us, vs, m_w, center, a, half_pad_px))(candidates)
-    fits = allowed & (extents < stroke_px)
+    half_pad_m = 0.5 * config.finger_width_m
+    extents = jax.vmap(lambda a: _strip_extent(xs, ys, m_w, center_m, a, half_pad_m, m_per_px))(candidates)
+    fits = allowed & (extents < config.gripper_stroke_m)
     turn = jnp.abs(camera_lib.wrap_half_pi(candidates - angle))
     choice = jnp.argmin(jnp.where(fits, turn, jnp.inf))
     angle = candidates[choice]
-    extent_m = extents[choice] * m_per_px
+    extent_m = extents[choice]
     width = jnp.minimum(extent_m + config.width_clearance_m, config.gripper_stroke_m)
-    grasp_depth = jnp.minimum(top_depth + config.insertion_m, background - config.table_clearance_m)
-    grasp_depth = jnp.where(background > 0, grasp_depth, top_depth + config.insertion_m)
+    grasp_depth = top_depth + insertion_depth(jnp.where(background > 0, background - top_depth, 0.0), config)
+    grasp_depth = jnp.where(background > 0, jnp.minimum(grasp_depth, background - config.table_clearance_m), grasp_depth)
 
     no_free = (background - tile_reference) > config.obstacle_threshold_m  # pca: reference = background
     reason = jnp.select(
@@ -560,6 +574,17 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         branch=branch,
         reason=reason,
         free_ratio=finite(free_ratio),
+    )
+
+
+def insertion_depth(height_m, config: PlannerConfig = PlannerConfig()):
+    """How far below an object's top (metres) the finger tips go, for an object standing
+    ``height_m`` above the table: ``insertion_fraction`` of its height (at or below the
+    equator of round objects, where a squeeze does not push them out), at least
+    ``insertion_m``, and at most the finger length less ``palm_clearance_m`` (the palm
+    stays off the top). The caller also keeps the tips ``table_clearance_m`` above the table."""
+    return jnp.clip(
+        config.insertion_fraction * height_m, config.insertion_m, config.finger_length_m - config.palm_clearance_m
     )
 
 

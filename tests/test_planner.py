@@ -14,6 +14,8 @@ from idt_jax.tiles import IAF17
 H, W = 480, 640
 TABLE, TOP, OBSTACLE = 0.60, 0.55, 0.52  # metres from the camera
 CFG = PlannerConfig()
+# Finger tips of a grasp on a TOP..TABLE object: insertion_fraction of its 5 cm height.
+TIP_DEPTH = TOP + min(max(CFG.insertion_fraction * (TABLE - TOP), CFG.insertion_m), CFG.finger_length_m - CFG.palm_clearance_m)
 VV, UU = np.mgrid[0:H, 0:W].astype(np.float64)
 
 
@@ -178,7 +180,7 @@ def test_isolated_elongated_object_closes_across_minor_axis():
             # Width: 36 px across at the object's depth, plus clearance.
             expect = 36 * TOP / CFG.intrinsics.fx + CFG.width_clearance_m
             assert abs(float(g.width) - expect) < 0.004
-            assert abs(float(g.depth) - (TOP + CFG.insertion_m)) < 1e-4
+            assert abs(float(g.depth) - TIP_DEPTH) < 1e-4
 
 
 @pytest.mark.parametrize(
@@ -341,7 +343,7 @@ def test_holes_inside_the_object_and_around_it():
         g = planner.plan_grasp(depth, mask, method=method)
         assert bool(g.valid), (method, g.reason_name())
         assert_finite(g)
-        assert abs(float(g.depth) - (TOP + CFG.insertion_m)) < 1e-3
+        assert abs(float(g.depth) - TIP_DEPTH) < 1e-3
         if method != "maf":  # maf works in image axes; its 0 deg runs along this bar
             assert angle_diff_deg(math.degrees(float(g.angle)), 90.0) < 1.5  # major axis along u
 
@@ -364,3 +366,39 @@ def test_bad_arguments_raise_clear_errors():
         planner.plan_grasp(depth[None], np.zeros((1, H, W), bool))
     with pytest.raises(ValueError, match="edge_discount"):
         PlannerConfig(edge_discount=1.5)
+
+
+def tall_cylinder_depth(center_uv, radius_m, top, table=TABLE, k=CFG.intrinsics):
+    """Ray-cast depth of an upright cylinder (axis along the optical axis) standing on the
+    table, seen by a pinhole camera: its top disc and the side wall perspective shows."""
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    xn, yn = (u - k.cx) / k.fx, (v - k.cy) / k.fy
+    x0 = (center_uv[0] - k.cx) / k.fx * top
+    y0 = (center_uv[1] - k.cy) / k.fy * top
+    depth = np.full((H, W), table)
+    on_top = (top * xn - x0) ** 2 + (top * yn - y0) ** 2 <= radius_m**2
+    # Wall: the nearest z in [top, table] with |z * (xn, yn) - (x0, y0)| = r.
+    a = xn**2 + yn**2
+    b = -2 * (xn * x0 + yn * y0)
+    c = x0**2 + y0**2 - radius_m**2
+    disc = b * b - 4 * a * c
+    z_wall = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * np.maximum(a, 1e-12))
+    wall = ~on_top & (disc >= 0) & (z_wall >= top) & (z_wall <= table)
+    depth[wall] = z_wall[wall]
+    depth[on_top] = top
+    return depth.astype(np.float32), on_top | wall
+
+
+def test_width_of_a_tall_object_ignores_the_perspective_side_wall():
+    # A 66 mm can, 10 cm tall, 12 cm off the optical axis: the camera sees its side wall,
+    # which widens the mask by ~2 cm radially; the opening must follow the can's 66 mm.
+    top = TABLE - 0.10
+    cfg = PlannerConfig()
+    for uv in ((320 + 130, 240), (320, 240 - 130), (320 - 100, 240 + 90)):
+        depth, mask = tall_cylinder_depth(uv, 0.033, top)
+        radial_px = np.hypot(*(np.argwhere(mask).mean(0)[::-1] - (320, 240)))
+        assert radial_px > 80
+        for method in ("pca", "idt"):
+            g = planner.plan_grasp(depth, mask, method=method, config=cfg)
+            assert bool(g.valid), (method, g.reason_name())
+            assert abs(float(g.width) - (0.066 + cfg.width_clearance_m)) < 0.006, (method, uv, float(g.width))

@@ -1,0 +1,131 @@
+"""Throughput of the MJX clutter env in 5-object scenes (exp2 objects), vs number of worlds.
+
+For each world count: scene resets/s, depth + segmentation images/s (``mjx.ray``), grasp
+planning objects/s (idt, one object per world) and full grasp attempts/s
+(``execute_grasp``: the 1.28 s attempt plus the settle after it), and where a full
+observe -> plan -> attempt cycle spends its time. Reference in the same run: C MuJoCo
+(``mj_step`` of the same model from a settled scene, one process per CPU core), as
+attempts/s = steps/s / physics steps per attempt.
+
+    python bench/bench_clutter.py                    # GPU: 1024 4096 worlds
+    python bench/bench_clutter.py --worlds 1 --width 64 --height 48   # a CPU smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+import envs
+from envs import scene
+from idt_jax import planner
+
+
+def timed(fn, *args, repeats=2):
+    """(best seconds of `repeats` calls, seconds of the first call: compile + run, output)."""
+    t = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t)
+    return best, first, out
+
+
+def _c_worker(args):
+    xml, qpos, ctrl, n_steps = args
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    data.qpos[:], data.ctrl[:] = qpos, ctrl
+    t = time.perf_counter()
+    for _ in range(n_steps):
+        mujoco.mj_step(model, data)
+    return n_steps / (time.perf_counter() - t)
+
+
+def c_mujoco_steps_per_s(env, qpos, ctrl, n_steps=5000):
+    specs = [envs.objects.OBJECTS[o] for o in env.object_names]
+    xml = scene.scene_xml(specs, scene.PhysicsOptions(**env.config.physics.to_dict()))
+    n = os.cpu_count()
+    with mp.get_context("spawn").Pool(n) as pool:
+        rates = pool.map(_c_worker, [(xml, qpos, ctrl, n_steps)] * n)
+    return float(sum(rates)), n
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--worlds", type=int, nargs="+", default=[1024, 4096])
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--ray_chunks", type=int, default=8)
+    p.add_argument("--out", default="")
+    a = p.parse_args()
+    env = envs.make("ur5_clutter", object_set="exp2", image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
+    pcfg = env.planner_config()
+    params = planner.default_params("idt")
+    steps_per_attempt = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
+
+    reset = jax.jit(jax.vmap(env.reset))
+    observe = jax.jit(jax.vmap(env.observe))
+
+    def plan_one(depth, seg):  # the object in slot 1, as the paper protocol does
+        return planner.plan_grasp(depth, seg == 1, method="idt", params=params, config=pcfg)
+
+    plan = jax.jit(jax.vmap(plan_one))
+    attempt = jax.jit(jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1)))
+
+    device = jax.devices()[0].device_kind
+    rows, c_rate, cores = [], None, None
+    for n in a.worlds:
+        keys = jax.random.split(jax.random.PRNGKey(0), n)
+        t_reset, f_reset, states = timed(reset, keys, repeats=1)
+        if c_rate is None:
+            c_rate, cores = c_mujoco_steps_per_s(env, np.asarray(states.data.qpos[0]), np.asarray(states.data.ctrl[0]))
+            print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores", flush=True)
+        t_obs, f_obs, (depth, seg) = timed(observe, states)
+        t_plan, f_plan, grasps = timed(plan, depth, seg)
+        t_att, f_att, (_, info) = timed(attempt, states, grasps, repeats=1)
+        cycle = t_obs + t_plan + t_att
+        row = dict(
+            worlds=n,
+            resets_per_s=n / t_reset,
+            images_per_s=n / t_obs,
+            plans_per_s=n / t_plan,
+            attempts_per_s=n / t_att,
+            cycles_per_s=n / cycle,
+            share=dict(rays=t_obs / cycle, planning=t_plan / cycle, physics=t_att / cycle),
+            success_rate=float(np.mean(np.asarray(info.success))),
+            valid_grasps=float(np.mean(np.asarray(grasps.valid))),
+            placement_ok=float(np.mean(np.asarray(states.placement_ok))),
+            first_call_s=dict(reset=f_reset, observe=f_obs, plan=f_plan, attempt=f_att),
+            c_mujoco_attempts_per_s=c_rate / steps_per_attempt,
+        )
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        if a.out:
+            with open(a.out, "w") as f:
+                json.dump(dict(device=device, c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
+    print(f"{steps_per_attempt} physics steps per attempt (incl. the settle after it); {a.width}x{a.height} images")
+    print("| worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---|---:|")
+    for r in rows:
+        s = r["share"]
+        print(
+            f"| {r['worlds']} | {r['resets_per_s']:,.0f} | {r['images_per_s']:,.0f} | {r['plans_per_s']:,.0f} | "
+            f"{r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | {r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | "
+            f"{100 * s['rays']:.0f}% / {100 * s['planning']:.0f}% / {100 * s['physics']:.0f}% | {r['success_rate']:.2f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

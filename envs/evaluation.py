@@ -1,0 +1,265 @@
+"""Batched, sharded evaluation of grasp policies in the clutter env (``eval.py``'s engine).
+
+Scenes are independent: scene ``s`` of experiment ``e`` is drawn from
+``fold_in(fold_in(PRNGKey(seed), e), s)`` whatever the method, device count or batch
+size, so every method sees the same scenes (a paired comparison) and results do not
+depend on how the work is split. One compiled program runs all methods of a setting
+(method = a traced ``lax.switch`` index) and all experiments (object sets = a traced
+sampling mask over one env holding the union of the sets).
+
+Scale-out: the scene keys of a chunk are sharded over a 1-D mesh of all local devices
+(``jax.shard_map``); inside a device ``lax.map`` runs ``vmap_worlds`` worlds at a time
+(0 = all of the device's worlds in one ``vmap``, the GPU setting; 1 = one by one, the CPU
+setting, since XLA's CPU backend compiles vmapped MJX steps very slowly). Multi-host:
+call ``jax.distributed.initialize()`` before ``run`` (``eval.py --distributed``); the mesh
+then spans ``jax.devices()`` of all hosts, each host feeds its addressable shard, and
+process 0 writes the outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from envs import clutter, objects, protocols, report
+from idt_jax import planner
+from idt_jax import policies as policies_lib
+
+
+def default_config() -> ml_collections.ConfigDict:
+    c = ml_collections.ConfigDict()
+    c.workdir = "workdirs/eval"
+    c.protocol = "paper"  # "paper" or "clear"
+    c.methods = ("idt", "maf", "pca")  # registered policy names
+    c.policy_modules = ()  # modules to import first (they register more policies)
+    c.experiments = ("exp1", "exp2")  # object set names (envs.objects.OBJECT_SETS)
+    c.scenes = 1000  # per experiment, method and setting
+    c.seed = 0
+    c.worlds_per_device = 1024  # scenes per device per compiled call
+    c.vmap_worlds = 0  # worlds vmapped together inside a device (0 = all, 1 = one by one)
+    c.figure_scenes = 3  # scenes drawn in grasps.png (0 = no figure)
+    # Clutter env overrides (envs.clutter.default_config); object_set is set to the union
+    # of the experiments' sets.
+    c.env = ml_collections.ConfigDict(type_safe=False)
+    # A sweep: a tuple of env-override dicts, one evaluation (and summary row) per entry.
+    c.sweep = ()
+    return ml_collections.ConfigDict(c, type_safe=False)
+
+
+def _union_object_set(experiments):
+    names = []
+    for e in experiments:
+        names += [o for o in objects.resolve_object_set(e) if o not in names]
+    return [o for o in objects.OBJECTS if o in names]  # canonical (Table 3) order
+
+
+def make_env(config, setting=None) -> clutter.ClutterEnv:
+    overrides = dict(config.env.to_dict()) if hasattr(config.env, "to_dict") else dict(config.env)
+    overrides.update(setting or {})
+    overrides["object_set"] = _union_object_set(config.experiments)
+    return clutter.make(**overrides)
+
+
+def make_runner(env: clutter.ClutterEnv, config):
+    """-> run_chunk(keys (B, 2) uint32, method_index, object_mask) -> Episode with leading B.
+
+    B must be a multiple of the local device count."""
+    for m in config.policy_modules:
+        importlib.import_module(m)
+    context = policies_lib.PolicyContext(env.planner_config(), int(env.config.num_objects))
+    policies = tuple(policies_lib.make(m, context) for m in config.methods)
+    episode = protocols.episode_fn(config.protocol)
+    mesh = Mesh(np.asarray(jax.devices()), ("worlds",))
+    vmap_worlds = int(config.vmap_worlds)
+
+    def local(keys, method_index, object_mask):
+        one = lambda k: episode(env, policies, method_index, k, object_mask)
+        if vmap_worlds == 1:
+            return jax.lax.map(one, keys)
+        return jax.lax.map(one, keys, batch_size=vmap_worlds or keys.shape[0])
+
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(P("worlds"), P(), P()), out_specs=P("worlds"), check_vma=False)
+    run = jax.jit(sharded)
+    key_sharding = NamedSharding(mesh, P("worlds"))
+
+    def run_chunk(keys, method_index, object_mask):
+        keys = jax.make_array_from_process_local_data(key_sharding, np.asarray(keys)) if jax.process_count() > 1 else (
+            jax.device_put(keys, key_sharding)
+        )
+        out = run(keys, jnp.int32(method_index), jnp.asarray(object_mask))
+        return jax.tree_util.tree_map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), out)
+
+    return run_chunk
+
+
+def scene_keys(seed, experiment_index, start, count):
+    base = jax.random.fold_in(jax.random.PRNGKey(seed), experiment_index)
+    return np.asarray(jax.vmap(lambda s: jax.random.fold_in(base, s))(jnp.arange(start, start + count)))
+
+
+def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_index=0):
+    """Episode arrays (leading scene axis) -> one dict per counted attempt."""
+    a = episode.attempts
+    names = env.object_names
+    rows = []
+    counted = np.asarray(a.counted)
+    removed = np.asarray(episode.removed)
+    for s in range(counted.shape[0]):
+        for t in np.flatnonzero(counted[s]):
+            rows.append(
+                dict(
+                    setting=setting_index,
+                    experiment=experiment,
+                    method=method,
+                    seed=int(seed),
+                    scene=int(first_scene + s),
+                    attempt=int(t),
+                    object=names[int(a.object[s, t])] if a.object[s, t] >= 0 else None,
+                    slot=int(a.slot[s, t]),
+                    success=bool(a.success[s, t]),
+                    reason=clutter.ENV_REASONS[int(a.reason[s, t])],
+                    planner_reason=planner.REASONS[int(a.grasp_reason[s, t])],
+                    counted=True,
+                    physics_ok=bool(a.physics_ok[s, t]),
+                    placement_ok=bool(episode.placement_ok[s]),
+                    scene_objects=int(removed.shape[1]),
+                    scene_removed=int(removed[s].sum()),
+                    grasp=dict(
+                        u=round(float(a.u[s, t]), 2),
+                        v=round(float(a.v[s, t]), 2),
+                        angle=round(float(a.angle[s, t]), 4),
+                        width=round(float(a.width[s, t]), 4),
+                        quality=round(float(a.quality[s, t]), 4),
+                        branch=int(a.branch[s, t]),
+                    ),
+                )
+            )
+    return rows
+
+
+def evaluate_setting(config, setting=None, setting_index=0, progress=None):
+    """Runs every experiment x method of one setting -> (env, trial rows, scenes/s)."""
+    env = make_env(config, setting)
+    run_chunk = make_runner(env, config)
+    n_dev = jax.device_count()
+    chunk = max(1, int(config.worlds_per_device)) * n_dev
+    chunk = min(chunk, -(-int(config.scenes) // n_dev) * n_dev)  # no more padding than needed
+    rows, t0, scenes_done = [], time.perf_counter(), 0
+    for e, exp in enumerate(config.experiments):
+        mask = env.object_mask(exp)
+        for m, method in enumerate(config.methods):
+            for start in range(0, int(config.scenes), chunk):
+                count = min(chunk, int(config.scenes) - start)
+                keys = scene_keys(config.seed, e, start, chunk)  # padded to the compiled size
+                episode = run_chunk(keys, m, mask)
+                episode = jax.tree_util.tree_map(lambda x: x[:count], episode)
+                rows += trial_rows(
+                    episode, env, experiment=exp, method=method, first_scene=start, seed=config.seed, setting_index=setting_index
+                )
+                scenes_done += count
+                if progress is not None:
+                    progress.update(count)
+    return env, rows, scenes_done / (time.perf_counter() - t0)
+
+
+def run(config, progress_bar=True) -> dict:
+    """Evaluates, writes the workdir's outputs, returns the summary dict."""
+    from tqdm import tqdm
+
+    settings = list(config.sweep) or [None]
+    total = len(settings) * len(config.experiments) * len(config.methods) * int(config.scenes)
+    is_main = jax.process_index() == 0
+    os.makedirs(config.workdir, exist_ok=True)
+    t0 = time.perf_counter()
+    all_rows, summaries = [], []
+    with tqdm(total=total, unit="scene", disable=not (progress_bar and is_main), desc="eval") as bar:
+        for i, setting in enumerate(settings):
+            env, rows, rate = evaluate_setting(config, setting, i, bar)
+            summary = report.summarize(rows, config.protocol, env.object_names)
+            summary["setting"] = dict(setting or {})
+            summary["scenes_per_s"] = rate
+            summaries.append(summary)
+            all_rows += rows
+    wall = time.perf_counter() - t0
+    result = dict(summaries[0]) if len(summaries) == 1 else {"protocol": config.protocol, "settings": summaries}
+    result.update(
+        wall_s=wall,
+        trials=len(all_rows),
+        trials_per_s=len(all_rows) / wall,
+        devices=jax.device_count(),
+        device_kind=jax.devices()[0].device_kind,
+        config=json.loads(config.to_json()),
+    )
+    if is_main:
+        _write_outputs(config, env, result, summaries, all_rows)
+    return result
+
+
+def _write_outputs(config, env, result, summaries, rows):
+    w = config.workdir
+    with open(os.path.join(w, "trials.jsonl"), "w") as f:
+        for r in rows:
+            f.write(json.dumps(r, sort_keys=True) + "\n")
+    with open(os.path.join(w, "summary.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    md = []
+    for i, s in enumerate(summaries):
+        title = "Evaluation" if len(summaries) == 1 else f"Setting {i}: {s['setting']}"
+        md.append(report.markdown(s, title))
+    if len(summaries) > 1:
+        md.append(report.sweep_markdown(summaries))
+    md.append(
+        f"{result['trials']} trials in {result['wall_s']:.1f} s ({result['trials_per_s']:.1f} trials/s, compilation "
+        f"included) on {result['devices']} x {result['device_kind']}."
+    )
+    with open(os.path.join(w, "summary.md"), "w") as f:
+        f.write("\n".join(md) + "\n")
+    report.success_plot(summaries[-1], os.path.join(w, "success.png"))
+    if int(config.figure_scenes) > 0:
+        grasp_figure(env, config, os.path.join(w, "grasps.png"))
+
+
+def grasp_figure(env, config, path):
+    """Depth of the first few scenes of the first experiment with each method's grasps
+    (every object planned by each method, the chosen one drawn thicker)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = int(config.figure_scenes)
+    mask = jnp.asarray(env.object_mask(config.experiments[0]))
+    first = jax.jit(lambda k: env.observe(env.reset(jax.random.split(k, 3)[0], mask)))
+    pcfg = env.planner_config()
+    methods = [m for m in config.methods if m in planner.METHODS]
+    keys = scene_keys(config.seed, 0, 0, n)
+    fig, axes = plt.subplots(1, n, figsize=(4 * n, 3.3), squeeze=False)
+    colours = {"idt": "tab:red", "maf": "tab:orange", "pca": "tab:cyan"}
+    for i in range(n):
+        depth, seg = (np.asarray(x) for x in first(keys[i]))
+        ax = axes[0, i]
+        ax.imshow(np.where(depth > 0, depth, np.nan), cmap="viridis")
+        for m in methods:
+            g = planner.plan_scene(depth, seg, method=m, config=pcfg, max_objects=int(env.config.num_objects))
+            for j in np.flatnonzero(np.asarray(g.valid)):
+                half = float(g.width[j]) / max(float(g.depth[j]), 1e-3) * pcfg.intrinsics.fx / 2
+                c, s = np.cos(float(g.angle[j])), -np.sin(float(g.angle[j]))
+                u, v = float(g.u[j]), float(g.v[j])
+                ax.plot([u - c * half, u + c * half], [v - s * half, v + s * half], color=colours.get(m, "w"), lw=1.6)
+        ax.set_title(f"scene {i}")
+        ax.axis("off")
+    handles = [plt.Line2D([], [], color=colours.get(m, "w"), label=m) for m in methods]
+    fig.legend(handles=handles, loc="lower center", ncol=len(methods))
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,148 @@
+"""Evaluation protocols (DESIGN section 9) as pure per-scene episodes of the clutter env.
+
+Each episode is a function of one scene key; ``eval.py`` maps it over thousands of scenes
+and shards them over devices. Both return :class:`Attempts` with a leading attempt axis
+of static length, and a ``counted`` flag that says which entries are real attempts.
+
+- ``paper``: the scene's objects are attempted once each, in a random order; the policy
+  sees a segmentation that holds only the object to attempt (depth shows everything);
+  a success removes the object. An object that already left the table (knocked off by an
+  earlier attempt) is not attempted (``counted = False``).
+- ``clear``: VGN-style clutter removal. The policy sees the whole segmentation and picks
+  the object; attempts go on until the table is empty, the policy finds no valid grasp,
+  or two attempts in a row fail (at most ``2 * num_objects + 1`` attempts). An attempt
+  with no valid grasp ends the episode and is not counted as a trial.
+
+Policies are chosen by a traced index into a tuple of policies (``lax.switch`` with an
+unbatched index stays a real branch under ``vmap``), so one compiled program serves every
+method of an evaluation.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from envs import clutter
+
+PROTOCOLS = ("paper", "clear")
+
+
+@struct.dataclass
+class Attempts:
+    """Per-attempt records, leading axis = attempt number within the scene."""
+
+    counted: jax.Array  # bool: a real attempt (see the module docstring)
+    slot: jax.Array  # int32 slot attempted (1..num_objects), 0 = none
+    object: jax.Array  # int32 index into env.object_names, -1 = none
+    success: jax.Array  # bool
+    reason: jax.Array  # int32 index into clutter.ENV_REASONS
+    grasp_valid: jax.Array
+    grasp_reason: jax.Array  # int32 index into planner.REASONS
+    u: jax.Array
+    v: jax.Array
+    angle: jax.Array
+    width: jax.Array
+    quality: jax.Array
+    branch: jax.Array
+    physics_ok: jax.Array  # bool: qpos and qvel finite after the attempt
+
+
+@struct.dataclass
+class Episode:
+    attempts: Attempts
+    slot_object: jax.Array  # (num_objects,) object index of each slot
+    placement_ok: jax.Array  # bool: the scene sampler placed every object
+    removed: jax.Array  # (num_objects,) bool: grasped and taken away
+
+
+def _choose(policies, method_index, depth, seg, key):
+    if len(policies) == 1:
+        return policies[0](depth, seg, key)
+    return jax.lax.switch(method_index, policies, depth, seg, key)
+
+
+def _record(counted, slot, obj, info: clutter.StepInfo, grasp, state) -> Attempts:
+    return Attempts(
+        counted=counted,
+        slot=jnp.where(counted, slot, 0).astype(jnp.int32),
+        object=jnp.where(counted, obj, -1).astype(jnp.int32),
+        success=counted & info.success,
+        reason=info.reason,
+        grasp_valid=grasp.valid,
+        grasp_reason=grasp.reason,
+        u=grasp.u,
+        v=grasp.v,
+        angle=grasp.angle,
+        width=grasp.width,
+        quality=grasp.quality,
+        branch=grasp.branch,
+        physics_ok=jnp.all(jnp.isfinite(state.data.qpos)) & jnp.all(jnp.isfinite(state.data.qvel)),
+    )
+
+
+def _keep(flag, new, old):
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), new, old)
+
+
+def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None) -> Episode:
+    """One scene of the ``paper`` protocol; ``num_objects`` attempts."""
+    n = int(env.config.num_objects)
+    k_reset, k_order, k_steps = jax.random.split(key, 3)
+    state = env.reset(k_reset, object_mask)
+    order = jax.random.permutation(k_order, n) + 1
+
+    def attempt(state, inputs):
+        target, k = inputs
+        k_obs, k_policy = jax.random.split(k)
+        present = state.present[target - 1]
+        depth, seg = env.observe(state, k_obs)
+        grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
+        new_state, info = env.execute_grasp(state, grasp, target_slot=target)
+        record = _record(present, target, state.slot_object[target - 1], info, grasp, new_state)
+        return _keep(present, new_state, state), record
+
+    state, attempts = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
+    return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+
+
+def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None) -> Episode:
+    """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries."""
+    n = int(env.config.num_objects)
+    max_attempts = 2 * n + 1
+    k_reset, k_steps = jax.random.split(key)
+    state = env.reset(k_reset, object_mask)
+
+    def attempt(carry, k):
+        state, failures, done = carry
+        k_obs, k_policy = jax.random.split(k)
+        depth, seg = env.observe(state, k_obs)
+        grasp = _choose(policies, method_index, depth, seg, k_policy)
+        counted = ~done & grasp.valid
+        new_state, info = env.execute_grasp(state, grasp)
+        record = _record(counted, info.target_slot, info.target_object, info, grasp, new_state)
+        state = _keep(counted, new_state, state)
+        failures = jnp.where(counted, jnp.where(info.success, 0, failures + 1), failures)
+        done = done | ~grasp.valid | (failures >= 2) | ~jnp.any(state.present)
+        return (state, failures, done), record
+
+    init = (state, jnp.int32(0), ~jnp.any(state.present))
+    (state, _, _), attempts = jax.lax.scan(attempt, init, jax.random.split(k_steps, max_attempts))
+    return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+
+
+def _removed(attempts: Attempts, n):
+    slots = jnp.arange(1, n + 1)
+    return jnp.any(attempts.success[:, None] & (attempts.slot[:, None] == slots[None]), axis=0)
+
+
+EPISODES = {"paper": paper_episode, "clear": clear_episode}
+
+
+def episode_fn(protocol: str):
+    if protocol not in EPISODES:
+        raise ValueError(f"unknown protocol {protocol!r}; known: {PROTOCOLS}")
+    return EPISODES[protocol]

@@ -1,0 +1,34 @@
+"""Evaluates grasp policies in the MJX clutter env:
+``python eval.py --config configs/eval_quick.py [--config.field=value ...]``.
+
+Writes ``trials.jsonl``, ``summary.json``, ``summary.md``, ``success.png`` and
+``grasps.png`` to ``config.workdir`` (see ``envs/evaluation.py``).
+"""
+
+from absl import app, flags
+from ml_collections import config_flags
+
+_CONFIG = config_flags.DEFINE_config_file("config", None, "evaluation config (configs/eval_*.py)", lock_config=True)
+_DISTRIBUTED = flags.DEFINE_bool("distributed", False, "call jax.distributed.initialize() first (multi-host)")
+
+
+def main(argv):
+    if len(argv) > 1:
+        raise app.UsageError(f"unexpected arguments: {argv[1:]}")
+    config = _CONFIG.value
+    if config is None:
+        raise app.UsageError("--config is required, e.g. --config configs/eval_quick.py")
+    import jax
+
+    if _DISTRIBUTED.value:
+        jax.distributed.initialize()
+    from envs import evaluation
+
+    result = evaluation.run(config)
+    if jax.process_index() == 0:
+        print(open(f"{config.workdir}/summary.md").read())
+        print(f"wrote {config.workdir}/summary.json, trials.jsonl, summary.md, success.png")
+
+
+if __name__ == "__main__":
+    app.run(main)

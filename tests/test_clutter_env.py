@@ -1,0 +1,123 @@
+"""The clutter env's scene sampler (dense, on the table, no interpenetration, keyed) and a
+full reset -> observe -> plan -> grasp -> observe cycle, through the real MJX physics."""
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+import envs
+from envs import clutter
+from idt_jax import planner
+
+
+@pytest.fixture(scope="module")
+def dense_env():
+    return envs.make("ur5_clutter", object_set="exp2", num_objects=5, image_width=64, image_height=48)
+
+
+@pytest.fixture(scope="module")
+def scenes(dense_env):
+    reset = jax.jit(dense_env.reset)
+    everything = dense_env.object_mask("exp2")
+    exp1_only = dense_env.object_mask("exp1")
+    return {
+        "a": reset(jax.random.PRNGKey(0), everything),
+        "b": reset(jax.random.PRNGKey(1), everything),
+        "a_again": reset(jax.random.PRNGKey(0), everything),
+        "exp1": reset(jax.random.PRNGKey(2), exp1_only),
+    }
+
+
+def _object_geoms(env, obj):
+    return np.flatnonzero(env.model.geom_bodyid == env.handles.object_body[obj])
+
+
+def _gaps(env, state):
+    """Per slot: the smallest signed distance (m) from the object to any other scene object,
+    and the deepest penetration between any two of them (C MuJoCo, mj_geomDistance)."""
+    m = env.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(state.data.qpos)
+    mujoco.mj_forward(m, d)
+    objs = [int(o) for o in np.asarray(state.slot_object)]
+    nearest = []
+    for i, a in enumerate(objs):
+        dists = [
+            mujoco.mj_geomDistance(m, d, int(ga), int(gb), 0.2, None)
+            for j, b in enumerate(objs)
+            if j != i
+            for ga in _object_geoms(env, a)
+            for gb in _object_geoms(env, b)
+        ]
+        nearest.append(min(dists))
+    return np.asarray(nearest)
+
+
+def test_scenes_are_dense_settled_and_inside_the_workspace(dense_env, scenes):
+    env = dense_env
+    hx, hy = env.config.workspace_half_extent_m
+    for name in ("a", "b", "exp1"):
+        s = scenes[name]
+        assert bool(s.placement_ok)
+        assert np.all(np.asarray(s.present))
+        assert len(set(np.asarray(s.slot_object).tolist())) == 5  # 5 distinct objects
+        pos = np.asarray(s.data.xpos)[env.handles.object_body[np.asarray(s.slot_object)]]
+        assert np.all(np.abs(pos[:, 0]) < hx + 0.01) and np.all(np.abs(pos[:, 1]) < hy + 0.01), pos
+        assert np.all((pos[:, 2] > 0.0) & (pos[:, 2] < 0.08)), pos  # resting on the table
+        assert np.all(np.abs(np.asarray(s.data.qvel)) < 0.5)  # settled
+        gaps = _gaps(env, s)
+        assert gaps.min() > -0.002, gaps  # no interpenetration beyond contact softness
+        # Dense: most objects have a neighbour closer than a finger pad (9 mm).
+        assert np.sum(gaps < 0.009) >= 3, gaps
+
+
+def test_same_key_same_scene_other_key_other_scene(scenes):
+    np.testing.assert_array_equal(np.asarray(scenes["a"].data.qpos), np.asarray(scenes["a_again"].data.qpos))
+    assert not np.allclose(np.asarray(scenes["a"].data.qpos), np.asarray(scenes["b"].data.qpos))
+
+
+def test_object_mask_restricts_the_drawn_objects(dense_env, scenes):
+    names = {dense_env.object_names[int(o)] for o in np.asarray(scenes["exp1"].slot_object)}
+    assert names <= set(envs.objects.OBJECT_SETS["exp1"])
+    with pytest.raises(ValueError, match="not in this env"):
+        envs.make("ur5_clutter", num_objects=1, image_width=16, image_height=12).object_mask(["spoon"])
+    with pytest.raises(ValueError, match="fewer than num_objects"):
+        dense_env.object_mask(["spoon", "banana"])
+
+
+@pytest.fixture(scope="module")
+def cycle_results():
+    """One isolated object per scene: reset -> observe -> PCA grasp -> observe again."""
+    env = envs.make("ur5_clutter", object_set="exp1", num_objects=1, image_width=160, image_height=120)
+    pcfg = env.planner_config()
+    params = planner.default_params("pca")
+
+    def cycle(key):
+        state = env.reset(key)
+        depth, seg = env.observe(state)
+        grasp = planner.plan_grasp(depth, seg == 1, method="pca", params=params, config=pcfg)
+        after, info = env.execute_grasp(state, grasp)
+        _, seg_after = env.observe(after)
+        return state, grasp, info, after, (seg == 1).sum(), (seg_after == 1).sum()
+
+    cycle = jax.jit(cycle)
+    return env, [cycle(jax.random.PRNGKey(k)) for k in range(3)]
+
+
+def test_full_cycle_success_removes_the_object(cycle_results):
+    env, results = cycle_results
+    successes = 0
+    for state, grasp, info, after, seen_before, seen_after in results:
+        assert bool(grasp.valid) and int(seen_before) > 50
+        assert int(info.target_slot) == 1  # the object under the grasp centre
+        assert int(info.target_object) == int(state.slot_object[0])
+        assert np.all(np.isfinite(np.asarray(after.data.qpos)))
+        if bool(info.success):
+            successes += 1
+            assert clutter.ENV_REASONS[int(info.reason)] == "ok" and float(info.lift_m) > 0.1
+            assert int(seen_after) == 0 and not bool(after.present[0])  # gone from the next image
+        else:
+            assert clutter.ENV_REASONS[int(info.reason)] != "ok"
+            assert int(seen_after) > 0 and bool(after.present[0])
+    assert successes >= 2, [(env.object_names[int(s.slot_object[0])], clutter.ENV_REASONS[int(i.reason)]) for s, _, i, *_ in results]

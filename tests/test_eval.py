@@ -1,0 +1,168 @@
+"""eval.py's engine on CPU: tiny paper- and clear-protocol runs through the real MJX env,
+summary invariants, determinism, and the same trials on 4 (forced) CPU devices as on 1."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from envs import evaluation, report
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def tiny_config(workdir, protocol="paper"):
+    c = evaluation.default_config()
+    c.workdir = str(workdir)
+    c.protocol = protocol
+    c.methods = ("pca",)
+    c.experiments = ("exp1",)
+    c.scenes = 2
+    c.worlds_per_device = 2
+    c.vmap_worlds = 1
+    c.figure_scenes = 0
+    c.env.num_objects = 5 if protocol == "paper" else 3
+    c.env.image_width = 64
+    c.env.image_height = 48
+    return c
+
+
+FOUR_DEVICES = """
+import json, sys
+sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
+import jax
+from envs import evaluation
+from test_eval import tiny_config
+assert jax.device_count() == 4, jax.devices()
+c = tiny_config({workdir!r})
+c.scenes = 4
+c.worlds_per_device = 1
+evaluation.run(c, progress_bar=False)
+"""
+
+
+@pytest.fixture(scope="module")
+def four_device_run(tmp_path_factory):
+    """Started first so it compiles on the second core while this process works."""
+    workdir = tmp_path_factory.mktemp("four_devices")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    code = FOUR_DEVICES.format(root=ROOT, tests=os.path.join(ROOT, "tests"), workdir=str(workdir))
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    yield proc, workdir
+    if proc.poll() is None:
+        proc.kill()
+
+
+def read_trials(workdir):
+    with open(os.path.join(workdir, "trials.jsonl")) as f:
+        return [json.loads(line) for line in f]
+
+
+def check_rate(e):
+    assert 0 <= e["successes"] <= e["trials"]
+    assert 0.0 <= e["success_rate"] <= 1.0
+    lo, hi = e["ci95"]
+    assert 0.0 <= lo <= e["success_rate"] <= hi <= 1.0
+    if e["trials"]:
+        assert e["success_rate"] == pytest.approx(e["successes"] / e["trials"])
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory, four_device_run):
+    workdir = tmp_path_factory.mktemp("paper")
+    c = tiny_config(workdir)
+    c.scenes = 4
+    return c, evaluation.run(c, progress_bar=False)
+
+
+def test_paper_protocol_summary_and_trials(paper_run):
+    c, result = paper_run
+    summary = json.load(open(os.path.join(c.workdir, "summary.json")))
+    rows = read_trials(c.workdir)
+    e = summary["experiments"]["exp1"]["pca"]
+    check_rate(e)
+    # Each of the 4 scenes' 5 objects is attempted at most once (never twice).
+    assert e["scenes"] == 4
+    per_scene = {}
+    for r in rows:
+        per_scene.setdefault(r["scene"], []).append(r["slot"])
+    for slots in per_scene.values():
+        assert len(slots) == len(set(slots)) <= 5
+    counted = [r for r in rows if r["placement_ok"]]
+    assert e["trials"] == len(counted) >= 10  # an object knocked off the table is not attempted
+    assert e["successes"] == sum(r["success"] for r in counted)
+    assert sum(o["trials"] for o in e["per_object"].values()) == e["trials"]
+    for o in e["per_object"].values():
+        check_rate(o)
+    assert sum(e["reasons"].values()) == e["trials"]
+    assert e["physics_failures"] == 0  # no NaN over these 20 attempts in dense scenes
+    assert {r["object"] for r in rows} <= set(evaluation.objects.OBJECT_SETS["exp1"])
+    md = open(os.path.join(c.workdir, "summary.md")).read()
+    assert "| **total** |" in md and "paper (real UR5, 100 trials) | 69" in md
+    assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
+
+
+def test_same_config_same_trials(paper_run, tmp_path):
+    c, _ = paper_run
+    again = tiny_config(tmp_path)
+    again.scenes = 4
+    evaluation.run(again, progress_bar=False)
+    assert open(os.path.join(tmp_path, "trials.jsonl")).read() == open(os.path.join(c.workdir, "trials.jsonl")).read()
+
+
+def test_four_devices_give_the_same_trials(paper_run, four_device_run):
+    c, _ = paper_run
+    proc, workdir = four_device_run
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out[-3000:]
+    assert read_trials(workdir) == read_trials(c.workdir)
+
+
+def test_clear_protocol_summary(tmp_path):
+    c = tiny_config(tmp_path, "clear")
+    result = evaluation.run(c, progress_bar=False)
+    e = result["experiments"]["exp1"]["pca"]
+    check_rate(e)
+    assert 0.0 <= e["percent_cleared"] <= 100.0
+    rows = read_trials(tmp_path)
+    by_scene = {}
+    for r in rows:
+        by_scene.setdefault(r["scene"], []).append(r)
+    removed = 0
+    for rs in by_scene.values():
+        rs.sort(key=lambda r: r["attempt"])
+        # The episode stops after two failures in a row: no third in a row.
+        streak = 0
+        for r in rs:
+            streak = 0 if r["success"] else streak + 1
+            assert streak <= 2
+        assert rs[0]["scene_removed"] == sum(r["success"] for r in rs) <= 3
+        removed += rs[0]["scene_removed"]
+    assert e["percent_cleared"] == pytest.approx(100.0 * removed / (3 * e["scenes"]))
+    assert e["physics_failures"] == 0
+
+
+def test_wilson_interval_reference():
+    # Reference values: 95% Wilson interval of 95/100 and 0/10 (z = 1.96).
+    lo, hi = report.wilson_interval(95, 100)
+    assert (lo, hi) == pytest.approx((0.8882, 0.9785), abs=5e-4)
+    assert report.wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=5e-4)
+    assert report.wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_bad_eval_configs(tmp_path):
+    c = tiny_config(tmp_path)
+    c.methods = ("no_such_policy",)
+    with pytest.raises(ValueError, match="unknown policy"):
+        evaluation.run(c, progress_bar=False)
+    c = tiny_config(tmp_path)
+    c.protocol = "marathon"
+    with pytest.raises(ValueError, match="unknown protocol"):
+        evaluation.run(c, progress_bar=False)
+    c = tiny_config(tmp_path)
+    c.experiments = ("exp9",)
+    with pytest.raises(ValueError, match="unknown object set"):
+        evaluation.run(c, progress_bar=False)
