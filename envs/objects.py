@@ -4,7 +4,9 @@ Each object is a single free body whose frame sits at the centre of its footprin
 table, z up; its geoms are laid out so that, resting in its stable pose, the lowest point is
 at z = 0. Shapes use boxes, spheres and capsules only: in MJX's JAX implementation a box
 against an ellipsoid or a cylinder has no collision function, and the gripper's pads are
-boxes. A standing can is an octagonal prism made of two boxes turned 45 degrees.
+boxes. A standing can is a regular octagonal prism: the union of four flat boxes turned
+0, 45, 90 and 135 degrees (each as wide as the octagon across its flats and as thick as
+one of its sides).
 
 Sizes and masses: YCB (Calli et al. 2015, the object set's published dimensions) where the
 object is in YCB; otherwise a typical store-bought item, marked "assumed". The paper gives
@@ -90,6 +92,7 @@ class ObjectSpec:
     mass_kg: float
     source: str
     rgba: tuple = (0.6, 0.6, 0.6, 1.0)
+    footprint: tuple = ()  # ((x, y, radius), ...) covering the top view; () = from the geoms
 
     @property
     def height_m(self) -> float:
@@ -100,6 +103,8 @@ class ObjectSpec:
         return max(tops)
 
     def footprint_discs(self) -> np.ndarray:
+        if self.footprint:
+            return np.asarray(self.footprint, float).reshape(-1, 3)
         return np.concatenate([g.footprint_discs() for g in self.geoms])
 
     @property
@@ -112,11 +117,21 @@ def _box(hx, hy, hz, x=0.0, y=0.0, yaw=0.0):
     return Geom("box", (hx, hy, hz), (x, y, hz), yaw)
 
 
-def _can(radius, height):
-    # Two squares turned 45 degrees make a regular octagon; half-side 0.96 r keeps its
-    # area equal to the disc's (octagon area = 8 tan(22.5) a^2 = 3.31 a^2 vs pi r^2).
+def _can_footprint(radius):
+    # The octagon's circumscribed disc (corners at a / cos(22.5 deg)).
     a = radius * math.sqrt(math.pi / (8 * math.tan(math.pi / 8)))
-    return (_box(a, a, height / 2), _box(a, a, height / 2, yaw=45.0))
+    return ((0.0, 0.0, a / math.cos(math.pi / 8)),)
+
+
+def _can(radius, height):
+    # A regular octagon with flat-to-flat width 2a is exactly the union of four 2a x 2a
+    # tan(22.5) rectangles at 0/45/90/135 degrees (each covers the faces normal to its long
+    # axis; a point at angle t <= 22.5 deg from that axis, inside the octagon, has
+    # |y'| <= a tan t). (Two squares turned 45 degrees would make an 8-pointed star, not an
+    # octagon.) a = 0.974 r keeps the area equal to the disc's: 8 tan(22.5) a^2 = pi r^2.
+    a = radius * math.sqrt(math.pi / (8 * math.tan(math.pi / 8)))
+    b = a * math.tan(math.pi / 8)
+    return tuple(_box(a, b, height / 2, yaw=yaw) for yaw in (0.0, 45.0, 90.0, 135.0))
 
 
 def _sphere(r, x=0.0, y=0.0, z=None):
@@ -162,13 +177,13 @@ OBJECTS: dict[str, ObjectSpec] = {
     o.name: o
     for o in (
         ObjectSpec("brown_brick", (_box(0.0375, 0.025, 0.025),), 0.028, "YCB 061 foam brick, 75 x 50 x 50 mm, 28 g", (0.55, 0.3, 0.15, 1)),
-        ObjectSpec("sprite_can", _can(0.033, 0.122), 0.03, "355 ml can, 66 x 122 mm; empty, 30 g (assumed)", (0.2, 0.7, 0.3, 1)),
+        ObjectSpec("sprite_can", _can(0.033, 0.122), 0.03, "355 ml can, 66 x 122 mm; empty, 30 g (assumed)", (0.2, 0.7, 0.3, 1), _can_footprint(0.033)),
         ObjectSpec("apple", (_sphere(0.0375),), 0.068, "YCB 013 apple, 75 mm, 68 g", (0.8, 0.1, 0.1, 1)),
         ObjectSpec("baseball", (_sphere(0.0365),), 0.148, "YCB 055 baseball, 73 mm, 148 g", (0.95, 0.95, 0.9, 1)),
         ObjectSpec("plum", (_sphere(0.026),), 0.025, "YCB 018 plum, 52 mm, 25 g", (0.4, 0.1, 0.4, 1)),
         ObjectSpec("red_block", (_box(0.025, 0.025, 0.025),), 0.075, "wooden toy block, 50 mm cube, 75 g (assumed)", (0.85, 0.1, 0.1, 1)),
         ObjectSpec("board_eraser", (_box(0.07, 0.0275, 0.0175),), 0.06, "whiteboard eraser, 140 x 55 x 35 mm, 60 g (assumed)", (0.2, 0.2, 0.6, 1)),
-        ObjectSpec("tomato_soup_can", _can(0.033, 0.101), 0.349, "YCB 005 tomato soup can, 66 x 101 mm, 349 g", (0.8, 0.2, 0.1, 1)),
+        ObjectSpec("tomato_soup_can", _can(0.033, 0.101), 0.349, "YCB 005 tomato soup can, 66 x 101 mm, 349 g", (0.8, 0.2, 0.1, 1), _can_footprint(0.033)),
         ObjectSpec("green_box", (_box(0.045, 0.03, 0.02),), 0.08, "small carton, 90 x 60 x 40 mm, 80 g (assumed)", (0.1, 0.6, 0.2, 1)),
         ObjectSpec("yellow_duckie", _duckie(), 0.03, "rubber duck, ~65 x 54 x 68 mm, 30 g (assumed)", (0.95, 0.85, 0.1, 1)),
         ObjectSpec(

@@ -292,7 +292,16 @@ def _pca_rotation(us, vs, mask, n):
     # Closed-form major axis of a 2x2 symmetric matrix (stable for equal eigenvalues).
     major_uv = 0.5 * jnp.arctan2(2 * cov[0, 1], cov[0, 0] - cov[1, 1])  # angle in (u, v) axes
     major = -major_uv  # image convention: from +u towards -v
-    return jnp.stack([cu, cv]), major - jnp.pi / 2
+    # 0 for an isotropic spread (square, disc, octagon: no major axis), 1 for a line.
+    anisotropy = jnp.sqrt((cov[0, 0] - cov[1, 1]) ** 2 + 4 * cov[0, 1] ** 2) / jnp.maximum(cov[0, 0] + cov[1, 1], 1e-9)
+    return jnp.stack([cu, cv]), major - jnp.pi / 2, anisotropy
+
+
+# Below this anisotropy (a rectangle's aspect ratio under ~1.16) PCA's axes are numerically
+# arbitrary: a square's box could come out at 45 degrees with r_f = 50%. There the box is
+# instead the smallest of ISOTROPIC_CANDIDATES orientations (7.5 degree steps).
+ISOTROPY_THRESHOLD = 0.15
+ISOTROPIC_CANDIDATES = 12
 
 
 @struct.dataclass
@@ -302,7 +311,8 @@ class MaskGeometry:
     Attributes:
       centroid: (2,) mask centroid (u, v).
       rotation: () image angle of the minor axis (the object frame's x axis), radians;
-        the major axis is at ``rotation + pi/2``.
+        the major axis is at ``rotation + pi/2``. For a nearly isotropic mask (no PCA
+        axis; see ``ISOTROPY_THRESHOLD``) the orientation of its smallest box instead.
       box: (4,) xmin, xmax, ymin, ymax of mask pixel centres in the object frame.
       box_center: (2,) image (u, v) of the box centre.
       free_ratio: () r_f = (A_box - A_obj) / A_box * 100, A_box counting whole pixels.
@@ -318,12 +328,19 @@ class MaskGeometry:
     y: jax.Array
 
 
-def _mask_geometry(us, vs, mask, n) -> MaskGeometry:
-    centroid, phi = _pca_rotation(us, vs, mask, n)
+def _box_in_frame(mask, centroid, phi):
     x, y = tiles_lib.object_frame_coords(mask.shape, tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
     xmin, xmax = _masked_min_max(x, mask)
     ymin, ymax = _masked_min_max(y, mask)
-    a_box = jnp.maximum((xmax - xmin + 1.0) * (ymax - ymin + 1.0), 1.0)
+    return x, y, (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + 1.0) * (ymax - ymin + 1.0), 1.0)
+
+
+def _mask_geometry(us, vs, mask, n) -> MaskGeometry:
+    centroid, phi, anisotropy = _pca_rotation(us, vs, mask, n)
+    steps = phi + jnp.arange(ISOTROPIC_CANDIDATES) * (0.5 * jnp.pi / ISOTROPIC_CANDIDATES)
+    areas = jax.vmap(lambda p: _box_in_frame(mask, centroid, p)[3])(steps)
+    phi = jnp.where(anisotropy < ISOTROPY_THRESHOLD, steps[jnp.argmin(areas)], phi)
+    x, y, (xmin, xmax, ymin, ymax), a_box = _box_in_frame(mask, centroid, phi)
     free_ratio = jnp.clip((a_box - n) / a_box * 100.0, 0.0, 100.0)
     box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
     return MaskGeometry(centroid, phi, jnp.stack([xmin, xmax, ymin, ymax]), box_center, free_ratio, x, y)

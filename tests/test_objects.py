@@ -1,0 +1,62 @@
+"""The 14 Table 3 objects as the camera sees them: each rendered alone at the image centre
+by the clutter env's ray caster, its top-view free-space ratio measured by the planner's
+own r_f, and its height by the depth image."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs import clutter, objects, scene
+from idt_jax import planner
+
+LARGE_RF = ("spoon", "banana", "dumbbell", "clamp")
+
+
+@pytest.fixture(scope="module")
+def renders():
+    env = envs.make("ur5_clutter", object_set="exp2", num_objects=1, image_width=320, image_height=240)
+
+    def render(obj, yaw):
+        qpos = env._object_qpos(env._d0.qpos, obj, jnp.float32(0.0), jnp.float32(0.0), jnp.float32(0.0), yaw)
+        d = scene.forward(env.mx, jax.lax.optimization_barrier(env._d0).replace(qpos=qpos))
+        state = clutter.State(
+            data=d,
+            slot_object=obj[None].astype(jnp.int32),
+            present=jnp.ones(1, bool),
+            placement_ok=jnp.array(True),
+            key=jax.random.PRNGKey(0),
+            attempts=jnp.int32(0),
+        )
+        return env.observe(state)
+
+    render = jax.jit(render)
+    out = {}
+    for i, name in enumerate(env.object_names):
+        depth, seg = render(jnp.int32(i), jnp.float32(0.3))
+        out[name] = (np.asarray(depth), np.asarray(seg))
+    return env, out
+
+
+def test_free_space_ratio_of_rendered_objects(renders):
+    env, out = renders
+    ratios = {}
+    for name, (depth, seg) in out.items():
+        mask = seg == 1
+        assert mask.sum() > 100, name
+        ratios[name] = float(planner.mask_geometry(mask).free_ratio)
+    for name, r in ratios.items():
+        if name in LARGE_RF:
+            assert r >= 30.0, (name, r)
+        else:
+            assert r < 30.0, (name, r)
+
+
+def test_rendered_heights_match_the_object_table(renders):
+    env, out = renders
+    h_cam = env.config.camera_height_m
+    for name, (depth, seg) in out.items():
+        top = h_cam - depth[seg == 1].min()
+        assert abs(top - objects.OBJECTS[name].height_m) < 2e-3, (name, top)
+        np.testing.assert_allclose(depth[seg == 0], h_cam, atol=1e-3)  # the rest is table
