@@ -12,4 +12,5 @@ def get_config():
     c.scenes = 1000
     c.worlds_per_device = 1000
     c.vmap_worlds = 0
+    c.env.ray_chunks = 8  # bounded ray-cast memory at 1000 worlds
     return c

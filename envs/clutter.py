@@ -45,7 +45,7 @@ def default_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict(type_safe=False)
     c.object_set = "exp1"  # "exp1", "exp2", or a list of object names
     c.num_objects = 5
-    c.workspace_half_extent_m = (0.16, 0.12)  # placement area around the world origin
+    c.workspace_half_extent_m = (0.2, 0.15)  # placement area around the world origin (in view)
     c.gap_m = (0.002, 0.008)
     c.placement_candidates = 48
     c.settle_s = 0.4
@@ -120,8 +120,8 @@ class ClutterEnv:
         if n > len(self.object_names):
             raise ValueError(f"num_objects={n} but the object set has only {len(self.object_names)} objects")
         hx, hy = c.workspace_half_extent_m
-        areas = sorted((np.pi * objects.OBJECTS[o].footprint_radius_m ** 2 for o in self.object_names), reverse=True)
-        if sum(areas[:n]) > 0.9 * 4 * hx * hy:
+        areas = sorted((objects.OBJECTS[o].footprint_area_m2 for o in self.object_names), reverse=True)
+        if sum(areas[:n]) > 0.8 * 4 * hx * hy:
             raise ValueError(
                 f"{n} objects of {c.object_set!r} do not fit in a {2 * hx:.2f} x {2 * hy:.2f} m workspace; "
                 "enlarge workspace_half_extent_m or use fewer objects"

@@ -108,6 +108,12 @@ class ObjectSpec:
         return np.concatenate([g.footprint_discs() for g in self.geoms])
 
     @property
+    def footprint_area_m2(self) -> float:
+        """Area of the axis-aligned box around the footprint discs (a generous top-view area)."""
+        d = self.footprint_discs()
+        return float((np.max(d[:, 0] + d[:, 2]) - np.min(d[:, 0] - d[:, 2])) * (np.max(d[:, 1] + d[:, 2]) - np.min(d[:, 1] - d[:, 2])))
+
+    @property
     def footprint_radius_m(self) -> float:
         d = self.footprint_discs()
         return float(np.max(np.hypot(d[:, 0], d[:, 1]) + d[:, 2]))
@@ -170,7 +176,9 @@ def _clamp():
 
 
 def _duckie():
-    return (_sphere(0.027), _sphere(0.016, x=0.02, z=0.052))
+    # Body and head spheres on a flat 40 x 36 mm base: a duck's flat bottom. Without the
+    # base the head's offset rolled the body sphere over during the settle.
+    return (_sphere(0.027), _sphere(0.016, x=0.02, z=0.052), _box(0.02, 0.018, 0.004))
 
 
 OBJECTS: dict[str, ObjectSpec] = {

@@ -62,10 +62,13 @@ def test_scenes_are_dense_settled_and_inside_the_workspace(dense_env, scenes):
         assert bool(s.placement_ok)
         assert np.all(np.asarray(s.present))
         assert len(set(np.asarray(s.slot_object).tolist())) == 5  # 5 distinct objects
-        pos = np.asarray(s.data.xpos)[env.handles.object_body[np.asarray(s.slot_object)]]
+        pos = np.asarray(s.data.xpos)[np.asarray(env.handles.object_body)[np.asarray(s.slot_object)]]
         assert np.all(np.abs(pos[:, 0]) < hx + 0.01) and np.all(np.abs(pos[:, 1]) < hy + 0.01), pos
-        assert np.all((pos[:, 2] > 0.0) & (pos[:, 2] < 0.08)), pos  # resting on the table
-        assert np.all(np.abs(np.asarray(s.data.qvel)) < 0.5)  # settled
+        assert np.all(np.abs(pos[:, 2]) < 0.003), pos  # frames sit at the footprint: resting on the table
+        # Settled: every object slower than 3 cm/s (a ball may still roll slowly).
+        dof = np.asarray(env.handles.object_dof)[np.asarray(s.slot_object)]
+        speeds = np.linalg.norm(np.asarray(s.data.qvel)[dof[:, None] + np.arange(3)], axis=1)
+        assert np.all(speeds < 0.03), speeds
         gaps = _gaps(env, s)
         assert gaps.min() > -0.002, gaps  # no interpenetration beyond contact softness
         # Dense: most objects have a neighbour closer than a finger pad (9 mm).
