@@ -25,21 +25,34 @@ import mujoco
 import numpy as np
 
 import envs
-from envs import scene
+from envs import objects, scene
 from idt_jax import planner
 
 
-def timed(fn, *args, repeats=2):
-    """(best seconds of `repeats` calls, seconds of the first call: compile + run, output)."""
+def compiled(fn, *shapes):
+    """(AOT-compiled fn, compile seconds)."""
     t = time.perf_counter()
+    c = jax.jit(fn).lower(*shapes).compile()
+    return c, time.perf_counter() - t
+
+
+def timed(fn, *args, repeats=2):
+    """(best seconds of `repeats` calls after one warm-up call, output)."""
     out = jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t
     best = np.inf
     for _ in range(repeats):
         t = time.perf_counter()
         out = jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - t)
-    return best, first, out
+    return best, out
+
+
+def wait_for(path, timeout_s):
+    """Lets another job on the same GPU finish first (compile in parallel, time alone)."""
+    t = time.perf_counter()
+    while path and not os.path.exists(path) and time.perf_counter() - t < timeout_s:
+        time.sleep(1.0)
+    return time.perf_counter() - t
 
 
 def _c_worker(args):
@@ -54,7 +67,7 @@ def _c_worker(args):
 
 
 def c_mujoco_steps_per_s(env, qpos, ctrl, n_steps=5000):
-    specs = [envs.objects.OBJECTS[o] for o in env.object_names]
+    specs = [objects.OBJECTS[o] for o in env.object_names]
     xml = scene.scene_xml(specs, scene.PhysicsOptions(**env.config.physics.to_dict()))
     n = os.cpu_count()
     with mp.get_context("spawn").Pool(n) as pool:
@@ -67,7 +80,9 @@ def main():
     p.add_argument("--worlds", type=int, nargs="+", default=[1024, 4096])
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
-    p.add_argument("--ray_chunks", type=int, default=8)
+    p.add_argument("--ray_chunks", type=int, default=16)
+    p.add_argument("--wait_for", default="", help="time only once this file exists (another job done)")
+    p.add_argument("--wait_timeout_s", type=float, default=600.0)
     p.add_argument("--out", default="")
     a = p.parse_args()
     env = envs.make("ur5_clutter", object_set="exp2", image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
@@ -75,26 +90,34 @@ def main():
     params = planner.default_params("idt")
     steps_per_attempt = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
 
-    reset = jax.jit(jax.vmap(env.reset))
-    observe = jax.jit(jax.vmap(env.observe))
-
     def plan_one(depth, seg):  # the object in slot 1, as the paper protocol does
         return planner.plan_grasp(depth, seg == 1, method="idt", params=params, config=pcfg)
 
-    plan = jax.jit(jax.vmap(plan_one))
-    attempt = jax.jit(jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1)))
+    reset_v = jax.vmap(env.reset)
+    observe_v = jax.vmap(env.observe)
+    plan_v = jax.vmap(plan_one)
+    attempt_v = jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1))
 
     device = jax.devices()[0].device_kind
     rows, c_rate, cores = [], None, None
     for n in a.worlds:
         keys = jax.random.split(jax.random.PRNGKey(0), n)
-        t_reset, f_reset, states = timed(reset, keys, repeats=1)
+        s_shape = jax.eval_shape(reset_v, keys)
+        img_shape = jax.eval_shape(observe_v, s_shape)
+        g_shape = jax.eval_shape(plan_v, *img_shape)
+        reset, c_reset = compiled(reset_v, keys)
+        observe, c_obs = compiled(observe_v, s_shape)
+        plan, c_plan = compiled(plan_v, *img_shape)
+        attempt, c_att = compiled(attempt_v, s_shape, g_shape)
+        print(f"{n} worlds compiled: reset {c_reset:.0f} s, observe {c_obs:.0f} s, plan {c_plan:.0f} s, attempt {c_att:.0f} s", flush=True)
+        waited = wait_for(a.wait_for, a.wait_timeout_s)
+        t_reset, states = timed(reset, keys, repeats=1)
         if c_rate is None:
             c_rate, cores = c_mujoco_steps_per_s(env, np.asarray(states.data.qpos[0]), np.asarray(states.data.ctrl[0]))
             print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores", flush=True)
-        t_obs, f_obs, (depth, seg) = timed(observe, states)
-        t_plan, f_plan, grasps = timed(plan, depth, seg)
-        t_att, f_att, (_, info) = timed(attempt, states, grasps, repeats=1)
+        t_obs, (depth, seg) = timed(observe, states)
+        t_plan, grasps = timed(plan, depth, seg)
+        t_att, (_, info) = timed(attempt, states, grasps, repeats=1)
         cycle = t_obs + t_plan + t_att
         row = dict(
             worlds=n,
@@ -107,7 +130,8 @@ def main():
             success_rate=float(np.mean(np.asarray(info.success))),
             valid_grasps=float(np.mean(np.asarray(grasps.valid))),
             placement_ok=float(np.mean(np.asarray(states.placement_ok))),
-            first_call_s=dict(reset=f_reset, observe=f_obs, plan=f_plan, attempt=f_att),
+            compile_s=dict(reset=c_reset, observe=c_obs, plan=c_plan, attempt=c_att),
+            waited_s=waited,
             c_mujoco_attempts_per_s=c_rate / steps_per_attempt,
         )
         rows.append(row)

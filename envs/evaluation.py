@@ -2,8 +2,12 @@
 
 Scenes are independent: scene ``s`` of experiment ``e`` is drawn from
 ``fold_in(fold_in(PRNGKey(seed), e), s)`` whatever the method, device count or batch
-size, so every method sees the same scenes (a paired comparison) and results do not
-depend on how the work is split. One compiled program runs all methods of a setting
+size, so every method sees the same scenes (a paired comparison). A rerun with the same
+config on the same devices gives a bitwise identical ``trials.jsonl``. On another device
+count or batch size the scenes, objects and attempt order are the same and each scene's
+first attempt is bitwise the same, but XLA compiles the physics differently and the float
+rounding, amplified by contacts, can change a later attempt (measured on CPU: 1 attempt in
+20 differed between 4 devices and 1). One compiled program runs all methods of a setting
 (method = a traced ``lax.switch`` index) and all experiments (object sets = a traced
 sampling mask over one env holding the union of the sets).
 
