@@ -5,7 +5,7 @@ Writes ``trials.jsonl``, ``summary.json``, ``summary.md``, ``success.png`` and
 ``grasps.png`` to ``config.workdir`` (see ``envs/evaluation.py``).
 """
 
-from absl import app, flags
+from absl import app, flags, logging
 from ml_collections import config_flags
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "evaluation config (configs/eval_*.py)", lock_config=True)
@@ -13,6 +13,7 @@ _DISTRIBUTED = flags.DEFINE_bool("distributed", False, "call jax.distributed.ini
 
 
 def main(argv):
+    logging.set_verbosity(logging.WARNING)
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments: {argv[1:]}")
     config = _CONFIG.value

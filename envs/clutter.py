@@ -36,8 +36,8 @@ from envs import gripper, objects, scene
 from idt_jax import camera as camera_lib
 from idt_jax import planner as planner_lib
 
-ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target")
-INVALID_GRASP, NO_TARGET = len(ge.REASONS), len(ge.REASONS) + 1
+ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target", "physics_error")
+INVALID_GRASP, NO_TARGET, PHYSICS_ERROR = len(ge.REASONS), len(ge.REASONS) + 1, len(ge.REASONS) + 2
 
 
 def default_config() -> ml_collections.ConfigDict:
@@ -342,7 +342,7 @@ class ClutterEnv:
         d_after, info = self._execute(state.data, command, target_obj)
         attempted = grasp.valid
         d = jax.tree_util.tree_map(lambda a, b: jnp.where(attempted, a, b), d_after, state.data)
-        success = attempted & has_target & info.success
+        success = attempted & has_target & info.success & _finite(d_after)
         # The attempt is over: the arm goes home open; a grasped target leaves the scene.
         d = ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2)
         park = jnp.asarray([scene.parking_position(i) for i in range(len(self.object_names))], jnp.float32)
@@ -353,12 +353,19 @@ class ClutterEnv:
         d = jax.tree_util.tree_map(
             lambda a, b: jnp.where(attempted, a, b), self._settle(d, self.config.after_attempt_settle_s), d
         )
+        # MJX occasionally returns NaN mid-attempt (seen once in ~50 attempts on the CPU, a
+        # pad resting on clutter after a protective stop). Such an attempt is undone and
+        # reported as physics_error, never counted as a grasp outcome.
+        physics_error = attempted & ~_finite(d)
+        d = jax.tree_util.tree_map(lambda a, b: jnp.where(physics_error, b, a), d, state.data)
+        success = success & ~physics_error
         new_state = state.replace(data=d, attempts=state.attempts + 1)
         new_state = new_state.replace(present=self._present(new_state) & ~(success & (jnp.arange(state.present.shape[0]) == target_slot - 1)))
         reason = jnp.where(
             ~attempted, INVALID_GRASP, jnp.where(~has_target & (info.reason != ge.UNREACHABLE), NO_TARGET, info.reason)
         )
-        reason = jnp.where(success, ge.OK, jnp.where(reason == ge.OK, ge.MISSED, reason)).astype(jnp.int32)
+        reason = jnp.where(success, ge.OK, jnp.where(reason == ge.OK, ge.MISSED, reason))
+        reason = jnp.where(physics_error, PHYSICS_ERROR, reason).astype(jnp.int32)
         step_info = StepInfo(
             success=success,
             reason=reason,
@@ -368,6 +375,10 @@ class ClutterEnv:
             sim_time_s=jnp.where(attempted, info.sim_time_s, 0.0),
         )
         return new_state, step_info
+
+
+def _finite(d: mjx.Data):
+    return jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
 
 
 def make(**overrides) -> ClutterEnv:

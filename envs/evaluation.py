@@ -117,9 +117,10 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
     names = env.object_names
     rows = []
     counted = np.asarray(a.counted)
+    physics_error = np.asarray(a.physics_error)
     removed = np.asarray(episode.removed)
     for s in range(counted.shape[0]):
-        for t in np.flatnonzero(counted[s]):
+        for t in np.flatnonzero(counted[s] | physics_error[s]):
             rows.append(
                 dict(
                     setting=setting_index,
@@ -133,8 +134,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     success=bool(a.success[s, t]),
                     reason=clutter.ENV_REASONS[int(a.reason[s, t])],
                     planner_reason=planner.REASONS[int(a.grasp_reason[s, t])],
-                    counted=True,
-                    physics_ok=bool(a.physics_ok[s, t]),
+                    counted=bool(counted[s, t]),
                     placement_ok=bool(episode.placement_ok[s]),
                     scene_objects=int(removed.shape[1]),
                     scene_removed=int(removed[s].sum()),

@@ -13,6 +13,9 @@ of static length, and a ``counted`` flag that says which entries are real attemp
   or two attempts in a row fail (at most ``2 * num_objects + 1`` attempts). An attempt
   with no valid grasp ends the episode and is not counted as a trial.
 
+In both, an attempt whose physics went NaN (``physics_error``) is undone and not counted;
+it is written to ``trials.jsonl`` with ``counted: false`` and totalled in the summary.
+
 Policies are chosen by a traced index into a tuple of policies (``lax.switch`` with an
 unbatched index stays a real branch under ``vmap``), so one compiled program serves every
 method of an evaluation.
@@ -48,7 +51,7 @@ class Attempts:
     width: jax.Array
     quality: jax.Array
     branch: jax.Array
-    physics_ok: jax.Array  # bool: qpos and qvel finite after the attempt
+    physics_error: jax.Array  # bool: MJX returned NaN; the attempt was undone, not counted
 
 
 @struct.dataclass
@@ -65,7 +68,9 @@ def _choose(policies, method_index, depth, seg, key):
     return jax.lax.switch(method_index, policies, depth, seg, key)
 
 
-def _record(counted, slot, obj, info: clutter.StepInfo, grasp, state) -> Attempts:
+def _record(attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempts:
+    physics_error = attempted & (info.reason == clutter.PHYSICS_ERROR)
+    counted = attempted & ~physics_error
     return Attempts(
         counted=counted,
         slot=jnp.where(counted, slot, 0).astype(jnp.int32),
@@ -80,7 +85,7 @@ def _record(counted, slot, obj, info: clutter.StepInfo, grasp, state) -> Attempt
         width=grasp.width,
         quality=grasp.quality,
         branch=grasp.branch,
-        physics_ok=jnp.all(jnp.isfinite(state.data.qpos)) & jnp.all(jnp.isfinite(state.data.qvel)),
+        physics_error=physics_error,
     )
 
 
@@ -102,7 +107,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         depth, seg = env.observe(state, k_obs)
         grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
         new_state, info = env.execute_grasp(state, grasp, target_slot=target)
-        record = _record(present, target, state.slot_object[target - 1], info, grasp, new_state)
+        record = _record(present, target, state.slot_object[target - 1], info, grasp)
         return _keep(present, new_state, state), record
 
     state, attempts = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
@@ -121,11 +126,13 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         k_obs, k_policy = jax.random.split(k)
         depth, seg = env.observe(state, k_obs)
         grasp = _choose(policies, method_index, depth, seg, k_policy)
-        counted = ~done & grasp.valid
+        attempted = ~done & grasp.valid
         new_state, info = env.execute_grasp(state, grasp)
-        record = _record(counted, info.target_slot, info.target_object, info, grasp, new_state)
+        record = _record(attempted, info.target_slot, info.target_object, info, grasp)
+        counted = record.counted
         state = _keep(counted, new_state, state)
-        failures = jnp.where(counted, jnp.where(info.success, 0, failures + 1), failures)
+        # A physics error counts as a failure for the stopping rule (else it could repeat).
+        failures = jnp.where(attempted, jnp.where(info.success, 0, failures + 1), failures)
         done = done | ~grasp.valid | (failures >= 2) | ~jnp.any(state.present)
         return (state, failures, done), record
 

@@ -63,7 +63,7 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             for r in good:
                 reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
             entry["reasons"] = dict(sorted(reasons.items()))
-            entry["physics_failures"] = sum(not r.get("physics_ok", True) for r in good)
+            entry["physics_errors"] = sum(r["reason"] == "physics_error" for r in rs if r["placement_ok"])
             scenes = {r["scene"]: r for r in rs}
             entry["scenes"] = len(scenes)
             entry["scenes_placement_failed"] = sum(not r["placement_ok"] for r in scenes.values())

@@ -91,14 +91,14 @@ def test_paper_protocol_summary_and_trials(paper_run):
         per_scene.setdefault(r["scene"], []).append(r["slot"])
     for slots in per_scene.values():
         assert len(slots) == len(set(slots)) <= 5
-    counted = [r for r in rows if r["placement_ok"]]
+    counted = [r for r in rows if r["placement_ok"] and r["counted"]]
     assert e["trials"] == len(counted) >= 10  # an object knocked off the table is not attempted
     assert e["successes"] == sum(r["success"] for r in counted)
     assert sum(o["trials"] for o in e["per_object"].values()) == e["trials"]
     for o in e["per_object"].values():
         check_rate(o)
     assert sum(e["reasons"].values()) == e["trials"]
-    assert e["physics_failures"] == 0  # no NaN over these 20 attempts in dense scenes
+    assert e["physics_errors"] == 0  # no NaN over these 20 attempts in dense scenes
     assert {r["object"] for r in rows} <= set(evaluation.objects.OBJECT_SETS["exp1"])
     md = open(os.path.join(c.workdir, "summary.md")).read()
     assert "| **total** |" in md and "paper (real UR5, 100 trials) | 69" in md
@@ -153,7 +153,7 @@ def test_clear_protocol_summary(tmp_path):
         assert rs[0]["scene_removed"] == sum(r["success"] for r in rs) <= 3
         removed += rs[0]["scene_removed"]
     assert e["percent_cleared"] == pytest.approx(100.0 * removed / (3 * e["scenes"]))
-    assert e["physics_failures"] == 0
+    assert e["physics_errors"] == 0
 
 
 def test_wilson_interval_reference():
