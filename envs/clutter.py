@@ -37,6 +37,8 @@ from idt_jax import camera as camera_lib
 from idt_jax import planner as planner_lib
 
 ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target", "physics_error")
+# What a ``blocked`` attempt's protective stop pressed into (StepInfo.blocked_by).
+BLOCKED_BY = ("none", "table", "target", "other_object", "robot")
 INVALID_GRASP, NO_TARGET, PHYSICS_ERROR = len(ge.REASONS), len(ge.REASONS) + 1, len(ge.REASONS) + 2
 
 
@@ -81,6 +83,7 @@ class StepInfo:
     target_object: jax.Array  # index into env.object_names, -1 = none
     lift_m: jax.Array
     sim_time_s: jax.Array
+    blocked_by: jax.Array  # index into BLOCKED_BY (0 = none: not blocked, or did not reach depth)
 
 
 class ClutterEnv:
@@ -366,6 +369,14 @@ class ClutterEnv:
         )
         reason = jnp.where(success, ge.OK, jnp.where(reason == ge.OK, ge.MISSED, reason))
         reason = jnp.where(physics_error, PHYSICS_ERROR, reason).astype(jnp.int32)
+        body = info.blocked_by
+        is_object = jnp.any(body == self._object_body)
+        blocked_by = jnp.select(
+            [body < 0, body == 0, body == self._object_body[target_obj], is_object],
+            [0, 1, 2, 3],
+            4,
+        )
+        blocked_by = jnp.where(attempted & ~physics_error & (reason == ge.BLOCKED), blocked_by, 0).astype(jnp.int32)
         step_info = StepInfo(
             success=success,
             reason=reason,
@@ -373,6 +384,7 @@ class ClutterEnv:
             target_object=jnp.where(has_target, target_obj, -1),
             lift_m=jnp.where(attempted, info.lift_m, 0.0),
             sim_time_s=jnp.where(attempted, info.sim_time_s, 0.0),
+            blocked_by=blocked_by,
         )
         return new_state, step_info
 

@@ -134,6 +134,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     success=bool(a.success[s, t]),
                     reason=clutter.ENV_REASONS[int(a.reason[s, t])],
                     planner_reason=planner.REASONS[int(a.grasp_reason[s, t])],
+                    blocked_by=clutter.BLOCKED_BY[int(a.blocked_by[s, t])],
                     counted=bool(counted[s, t]),
                     placement_ok=bool(episode.placement_ok[s]),
                     scene_objects=int(removed.shape[1]),
@@ -151,10 +152,30 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
     return rows
 
 
-def evaluate_setting(config, setting=None, setting_index=0, progress=None):
-    """Runs every experiment x method of one setting -> (env, trial rows, scenes/s)."""
+_RUNNERS: dict = {}
+
+
+def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None):
+    """Runs every experiment x method of one setting -> (env, trial rows, scenes/s).
+
+    ``cache`` (a dict; default: this module's) reuses the env and compiled runner of an
+    earlier setting or run that resolves to the same env and runner config, so a process
+    compiles each distinct setting once."""
+    cache = _RUNNERS if cache is None else cache
     env = make_env(config, setting)
-    run_chunk = make_runner(env, config)
+    signature = (
+        env.config.to_json(),
+        tuple(config.methods),
+        tuple(config.policy_modules),
+        config.protocol,
+        int(config.vmap_worlds),
+        jax.device_count(),
+    )
+    if signature in cache:
+        env, run_chunk = cache[signature]
+    else:
+        run_chunk = make_runner(env, config)
+        cache[signature] = (env, run_chunk)
     n_dev = jax.device_count()
     chunk = max(1, int(config.worlds_per_device)) * n_dev
     chunk = min(chunk, -(-int(config.scenes) // n_dev) * n_dev)  # no more padding than needed

@@ -83,6 +83,9 @@ class GraspInfo:
     reason: jax.Array  # int32 index into REASONS
     lift_m: jax.Array  # how far the target rose, metres
     sim_time_s: jax.Array
+    # Body id (model.body) of what the descent's protective stop pressed into, -1 = none
+    # (not blocked, or blocked by not reaching the grasp depth without a 2 mm press).
+    blocked_by: jax.Array
     # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z).
     trace: tuple = ()
 
@@ -166,9 +169,14 @@ def make_grasp_executor(
     gripper_geoms = jnp.asarray(handles.pad_geoms + (handles.palm_geom,))
 
     def _gripper_pressing(d, depth):
+        """-> (any gripper geom pressed deeper than ``depth``, body id of the deepest
+        such contact's other geom)."""
         g, dist = d._impl.contact.geom, d._impl.contact.dist
-        involved = jnp.any(g[:, :, None] == gripper_geoms, axis=(1, 2))
-        return jnp.any(involved & (dist < -depth))
+        is_gripper = jnp.any(g[:, :, None] == gripper_geoms, axis=2)  # (ncon, 2)
+        pressing = jnp.any(is_gripper, axis=1) & (dist < -depth)
+        other = jnp.where(is_gripper[:, 0], g[:, 1], g[:, 0])
+        deepest = jnp.argmin(jnp.where(pressing, dist, jnp.inf))
+        return jnp.any(pressing), geom_body[other[deepest]]
 
     def held(d, body):
         return _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)
@@ -192,7 +200,7 @@ def make_grasp_executor(
         d_start = scene.forward(mx, place_arm(d, handles, q_pre, half_open))
 
         def control_step(carry, k):
-            d, q_cmd, blocked, z_stop, held_after_close = carry
+            d, q_cmd, blocked, z_stop, held_after_close, blocked_by = carry
             t = k * dt
             tcp_z = d.site_xpos[handles.tcp_site, 2]
             ahead = t + ur5.SERVO_LAG_S
@@ -201,8 +209,10 @@ def make_grasp_executor(
                 z_pre + (z - z_pre) * smooth(ahead, t_settle, t_descend),
                 z + (z_lift - z) * smooth(ahead, t_close, t_lift),
             )
-            pressed = (t < t_dwell) & ~blocked & _gripper_pressing(d, schedule.stop_penetration_m)
+            pressing, pressed_body = _gripper_pressing(d, schedule.stop_penetration_m)
+            pressed = (t < t_dwell) & ~blocked & pressing
             z_stop = jnp.where(pressed, tcp_z, z_stop)
+            blocked_by = jnp.where(pressed, pressed_body, blocked_by)
             blocked = blocked | pressed | ((k == k_check) & (tcp_z - z > schedule.block_tolerance_m))
             z_cmd = jnp.where(blocked, jnp.maximum(z_nominal, z_stop), z_nominal)
             closing = (t >= t_dwell) & ~blocked
@@ -217,10 +227,10 @@ def make_grasp_executor(
             d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(mx, dd), d)
             holding = held(d, body)
             held_after_close = jnp.where(k == k_closed, holding, held_after_close)
-            return (d, q_cmd, blocked, z_stop, held_after_close), (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd) if record else None
+            return (d, q_cmd, blocked, z_stop, held_after_close, blocked_by), (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd) if record else None
 
-        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False))
-        (d_end, _, blocked, _, held_after_close), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
+        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
+        (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
         lift = d_end.qpos[object_qpos[target] + 2] - target_z0
         holding = held(d_end, body)
         success = reachable & ~blocked & holding & (lift >= schedule.min_lift_m)
@@ -235,6 +245,7 @@ def make_grasp_executor(
             reason=reason,
             lift_m=jnp.where(reachable, lift, 0.0),
             sim_time_s=jnp.where(reachable, n_control * dt, 0.0),
+            blocked_by=jnp.where(reachable & blocked, blocked_by, -1).astype(jnp.int32),
             trace=trace if record else (),
         )
         return d_out, info

@@ -52,6 +52,7 @@ class Attempts:
     quality: jax.Array
     branch: jax.Array
     physics_error: jax.Array  # bool: MJX returned NaN; the attempt was undone, not counted
+    blocked_by: jax.Array  # int32 index into clutter.BLOCKED_BY
 
 
 @struct.dataclass
@@ -86,6 +87,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempts:
         quality=grasp.quality,
         branch=grasp.branch,
         physics_error=physics_error,
+        blocked_by=info.blocked_by,
     )
 
 

@@ -63,6 +63,11 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             for r in good:
                 reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
             entry["reasons"] = dict(sorted(reasons.items()))
+            blocked_by: dict = {}
+            for r in good:
+                if r["reason"] == "blocked":
+                    blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
+            entry["blocked_by"] = dict(sorted(blocked_by.items()))
             entry["physics_errors"] = sum(r["reason"] == "physics_error" for r in rs if r["placement_ok"])
             scenes = {r["scene"]: r for r in rs}
             entry["scenes"] = len(scenes)

@@ -12,7 +12,31 @@ from envs import clutter, scene
 
 @pytest.fixture(scope="module")
 def env():
-    return envs.make("ur5_clutter", object_set=["red_block", "board_eraser"], num_objects=2, image_width=64, image_height=48)
+    # Noise and holes apply only when observe() gets a key: the exact-depth tests pass none.
+    return envs.make(
+        "ur5_clutter",
+        object_set=["red_block", "board_eraser"],
+        num_objects=2,
+        image_width=64,
+        image_height=48,
+        depth_noise_std_m=0.002,
+        depth_hole_fraction=0.1,
+    )
+
+
+@pytest.fixture(scope="module")
+def observe(env):
+    return jax.jit(env.observe)
+
+
+_FORWARDS = {}
+
+
+def _forward(env):
+    """One jitted mjx.forward per env (compiled once for the module)."""
+    if id(env) not in _FORWARDS:
+        _FORWARDS[id(env)] = jax.jit(lambda d: scene.forward(env.mx, d))
+    return _FORWARDS[id(env)]
 
 
 def _state_with(env, poses):
@@ -20,7 +44,7 @@ def _state_with(env, poses):
     qpos = env._d0.qpos
     for i, (x, y, yaw) in enumerate(poses):
         qpos = env._object_qpos(qpos, i, jnp.float32(x), jnp.float32(y), jnp.float32(0.0), jnp.float32(yaw))
-    d = scene.forward(env.mx, env._d0.replace(qpos=qpos))
+    d = _forward(env)(env._d0.replace(qpos=qpos))
     n = len(poses)
     return clutter.State(
         data=d,
@@ -32,9 +56,9 @@ def _state_with(env, poses):
     )
 
 
-def test_depth_and_segmentation_of_known_boxes(env):
+def test_depth_and_segmentation_of_known_boxes(env, observe):
     state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
-    depth, seg = jax.jit(env.observe)(state)
+    depth, seg = observe(state)
     depth, seg = np.asarray(depth), np.asarray(seg)
     k = env.intrinsics
     h_cam = env.config.camera_height_m
@@ -88,3 +112,16 @@ def test_bad_configs_raise_clear_errors(overrides, message):
 def test_unknown_env_name():
     with pytest.raises(ValueError, match="unknown environment"):
         envs.make("ur10_clutter")
+
+
+def test_depth_noise_and_holes(env, observe):
+    state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
+    clean, seg = (np.asarray(x) for x in observe(state))  # no key: no noise
+    noisy, seg_noisy = (np.asarray(x) for x in observe(state, jax.random.PRNGKey(3)))
+    np.testing.assert_array_equal(seg, seg_noisy)  # segmentation stays exact
+    holes = noisy == 0
+    assert abs(holes.mean() - 0.1) < 0.03
+    err = (noisy - clean)[~holes]
+    assert abs(err.std() - 0.002) < 0.0004 and abs(err.mean()) < 0.0004
+    again = np.asarray(observe(state, jax.random.PRNGKey(3))[0])
+    np.testing.assert_array_equal(noisy, again)  # keyed: reproducible

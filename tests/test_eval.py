@@ -116,6 +116,22 @@ def test_same_config_same_trials(paper_run, tmp_path):
     assert open(os.path.join(tmp_path, "trials.jsonl")).read() == open(os.path.join(c.workdir, "trials.jsonl")).read()
 
 
+def test_sweep_writes_one_summary_per_setting(paper_run, tmp_path):
+    c, _ = paper_run
+    sweep = tiny_config(tmp_path)
+    # Both settings resolve to the run above's env: the compiled runner is reused.
+    sweep.sweep = ({}, {"depth_noise_std_m": 0.0})
+    result = evaluation.run(sweep, progress_bar=False)
+    assert [s["setting"] for s in result["settings"]] == [{}, {"depth_noise_std_m": 0.0}]
+    one = json.load(open(os.path.join(c.workdir, "summary.json")))["experiments"]["exp1"]["pca"]
+    for s in result["settings"]:
+        assert s["experiments"]["exp1"]["pca"]["successes"] == one["successes"]
+    rows = read_trials(tmp_path)
+    assert sorted({r["setting"] for r in rows}) == [0, 1]
+    md = open(os.path.join(tmp_path, "summary.md")).read()
+    assert "## Sweep" in md and "depth_noise_std_m=0.0" in md
+
+
 def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     c, _ = paper_run
     proc, workdir = four_device_run

@@ -42,11 +42,13 @@ def outcome():
 
     def attempt(case):
         x, y, yaw, bx, by, x2, y2 = case
-        qpos = d0.qpos
+        # Not a compile-time constant: XLA would spend minutes constant-folding physics on it.
+        d_init = jax.lax.optimization_barrier(d0)
+        qpos = d_init.qpos
         for i, (px, py) in enumerate(((bx, by), (x2, y2))):
             a = handles.object_qpos[i]
             qpos = qpos.at[a : a + 3].set(jnp.stack([px, py, 0.0005]))
-        d = scene.forward(mx, d0.replace(qpos=qpos))
+        d = scene.forward(mx, d_init.replace(qpos=qpos))
         return execute(d, ge.GraspCommand(x, y, jnp.float32(GRASP_Z), yaw, jnp.float32(WIDTH)), 0)
 
     cases = jnp.asarray([c[:7] for c in CASES], jnp.float32)
@@ -70,6 +72,12 @@ def test_grasp_outcome(outcome, i):
     assert reason in allowed, (i, reason)
     if expect_success:
         assert float(info.lift_m[i]) >= 0.15  # lifted >= 15 cm
+    handles = outcome[0]
+    blocked_by = int(info.blocked_by[i])
+    if reason == "blocked":  # the stop names what it pressed into: here the second block
+        assert blocked_by in (-1, handles.object_body[1]), blocked_by
+    else:
+        assert blocked_by == -1
 
 
 def test_waypoints_tracked_within_2mm_1deg(outcome):

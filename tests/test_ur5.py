@@ -95,6 +95,7 @@ def test_servos_settle_on_ik_targets_within_2mm_1deg():
     def settle(target):
         q, _ = ge.topdown_ik(target[0], target[1], target[2], target[3], q_ref)
         d = ge.place_arm(mjx.make_data(mx), handles, home, 0.02)
+        d = jax.lax.optimization_barrier(d)  # else XLA constant-folds physics on it (slow compile)
         d = d.replace(ctrl=d.ctrl.at[:6].set(q))
         d = jax.lax.fori_loop(0, 250, lambda _, dd: mjx.step(mx, dd), d)  # 1 s
         return d.site_xpos[handles.tcp_site], d.site_xmat[handles.tcp_site].reshape(3, 3)
