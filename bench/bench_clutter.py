@@ -15,15 +15,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import os
 import time
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
+import c_mujoco  # bench/c_mujoco.py (this script's folder is on sys.path)
 import envs
 from envs import objects, scene
 from idt_jax import planner
@@ -55,24 +54,10 @@ def wait_for(path, timeout_s):
     return time.perf_counter() - t
 
 
-def _c_worker(args):
-    xml, qpos, ctrl, n_steps = args
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    data.qpos[:], data.ctrl[:] = qpos, ctrl
-    t = time.perf_counter()
-    for _ in range(n_steps):
-        mujoco.mj_step(model, data)
-    return n_steps / (time.perf_counter() - t)
-
-
 def c_mujoco_steps_per_s(env, qpos, ctrl, n_steps=5000):
     specs = [objects.OBJECTS[o] for o in env.object_names]
     xml = scene.scene_xml(specs, scene.PhysicsOptions(**env.config.physics.to_dict()))
-    n = os.cpu_count()
-    with mp.get_context("spawn").Pool(n) as pool:
-        rates = pool.map(_c_worker, [(xml, qpos, ctrl, n_steps)] * n)
-    return float(sum(rates)), n
+    return c_mujoco.steps_per_s(xml, qpos, ctrl, n_steps)
 
 
 def main():

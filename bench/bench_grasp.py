@@ -12,16 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import time
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from mujoco import mjx
 
+import c_mujoco  # bench/c_mujoco.py (this script's folder is on sys.path)
 from envs import grasp_execution as ge
 from envs import objects, scene
 
@@ -50,23 +48,8 @@ def best_time(fn, *args, repeats=3):
     return min(times), first
 
 
-def _c_worker(args):
-    xml, qpos, ctrl, n_steps = args
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    data.qpos[:], data.ctrl[:] = qpos, ctrl
-    t = time.perf_counter()
-    for _ in range(n_steps):
-        mujoco.mj_step(model, data)
-    return n_steps / (time.perf_counter() - t)
-
-
 def c_mujoco_steps_per_s(qpos, ctrl, n_steps=20000):
-    xml = scene.scene_xml([BLOCK])
-    n = os.cpu_count()
-    with mp.get_context("spawn").Pool(n) as pool:
-        rates = pool.map(_c_worker, [(xml, qpos, ctrl, n_steps)] * n)
-    return float(sum(rates)), n
+    return c_mujoco.steps_per_s(scene.scene_xml([BLOCK]), qpos, ctrl, n_steps)
 
 
 def main():
@@ -119,9 +102,6 @@ def main():
             f"| {r['worlds']} | {r['mjx_steps_per_s']:,.0f} | {r['attempts_per_s']:,.0f} | {r['attempt_steps_per_s']:,.0f} | "
             f"{r['attempt_steps_per_s'] / c_rate:.2f}x | {r['success_rate']:.3f} |"
         )
-    if a.out:
-        with open(a.out, "w") as f:
-            json.dump(dict(device=device, c_mujoco_steps_per_s=c_rate, cores=cores, rows=rows), f, indent=1)
 
 
 if __name__ == "__main__":
