@@ -264,7 +264,8 @@ def grasp_figure(env, config, path):
 
     n = int(config.figure_scenes)
     mask = jnp.asarray(env.object_mask(config.experiments[0]))
-    first = jax.jit(lambda k: env.observe(env.reset(jax.random.split(k, 3)[0], mask)))
+    # The scene the evaluation's first experiment drew for this key.
+    first = jax.jit(lambda k: env.observe(env.reset(protocols.reset_key(config.protocol, k), mask)))
     pcfg = env.planner_config()
     methods = [m for m in config.methods if m in planner.METHODS]
     keys = scene_keys(config.seed, 0, 0, n)

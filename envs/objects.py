@@ -113,20 +113,20 @@ class ObjectSpec:
         d = self.footprint_discs()
         return float((np.max(d[:, 0] + d[:, 2]) - np.min(d[:, 0] - d[:, 2])) * (np.max(d[:, 1] + d[:, 2]) - np.min(d[:, 1] - d[:, 2])))
 
-    @property
-    def footprint_radius_m(self) -> float:
-        d = self.footprint_discs()
-        return float(np.max(np.hypot(d[:, 0], d[:, 1]) + d[:, 2]))
-
 
 def _box(hx, hy, hz, x=0.0, y=0.0, yaw=0.0):
     return Geom("box", (hx, hy, hz), (x, y, hz), yaw)
 
 
+def _octagon_half_width(radius):
+    # Half the flat-to-flat width of the regular octagon with the disc's area:
+    # 8 tan(22.5) a^2 = pi r^2.
+    return radius * math.sqrt(math.pi / (8 * math.tan(math.pi / 8)))
+
+
 def _can_footprint(radius):
     # The octagon's circumscribed disc (corners at a / cos(22.5 deg)).
-    a = radius * math.sqrt(math.pi / (8 * math.tan(math.pi / 8)))
-    return ((0.0, 0.0, a / math.cos(math.pi / 8)),)
+    return ((0.0, 0.0, _octagon_half_width(radius) / math.cos(math.pi / 8)),)
 
 
 def _can(radius, height):
@@ -135,7 +135,7 @@ def _can(radius, height):
     # axis; a point at angle t <= 22.5 deg from that axis, inside the octagon, has
     # |y'| <= a tan t). (Two squares turned 45 degrees would make an 8-pointed star, not an
     # octagon.) a = 0.974 r keeps the area equal to the disc's: 8 tan(22.5) a^2 = pi r^2.
-    a = radius * math.sqrt(math.pi / (8 * math.tan(math.pi / 8)))
+    a = _octagon_half_width(radius)
     b = a * math.tan(math.pi / 8)
     return tuple(_box(a, b, height / 2, yaw=yaw) for yaw in (0.0, 45.0, 90.0, 135.0))
 

@@ -95,10 +95,20 @@ def _keep(flag, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), new, old)
 
 
+def _episode_keys(protocol, key):
+    """The keys an episode splits its scene key into; the first one resets the scene."""
+    return jax.random.split(key, 3 if protocol == "paper" else 2)
+
+
+def reset_key(protocol: str, key):
+    """The key an episode of ``protocol`` resets its scene with (to redraw the same scene)."""
+    return _episode_keys(protocol, key)[0]
+
+
 def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None) -> Episode:
     """One scene of the ``paper`` protocol; ``num_objects`` attempts."""
     n = int(env.config.num_objects)
-    k_reset, k_order, k_steps = jax.random.split(key, 3)
+    k_reset, k_order, k_steps = _episode_keys("paper", key)
     state = env.reset(k_reset, object_mask)
     order = jax.random.permutation(k_order, n) + 1
 
@@ -120,7 +130,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries."""
     n = int(env.config.num_objects)
     max_attempts = 2 * n + 1
-    k_reset, k_steps = jax.random.split(key)
+    k_reset, k_steps = _episode_keys("clear", key)
     state = env.reset(k_reset, object_mask)
 
     def attempt(carry, k):

@@ -56,8 +56,6 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
                 of = [r for r in good if r["object"] == name]
                 if of:
                     per_object[name] = _rate(sum(r["success"] for r in of), len(of))
-                    del per_object[name]["ci95"]
-                    per_object[name]["ci95"] = list(wilson_interval(per_object[name]["successes"], len(of)))
             entry["per_object"] = per_object
             reasons: dict = {}
             for r in good:
