@@ -345,7 +345,7 @@ class ClutterEnv:
         d_after, info = self._execute(state.data, command, target_obj)
         attempted = grasp.valid
         d = jax.tree_util.tree_map(lambda a, b: jnp.where(attempted, a, b), d_after, state.data)
-        success = attempted & has_target & info.success & _finite(d_after)
+        success = attempted & has_target & info.success
         # The attempt is over: the arm goes home open; a grasped target leaves the scene.
         d = ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2)
         park = jnp.asarray([scene.parking_position(i) for i in range(len(self.object_names))], jnp.float32)
@@ -359,7 +359,9 @@ class ClutterEnv:
         # MJX occasionally returns NaN mid-attempt (seen once in ~50 attempts on the CPU, a
         # pad resting on clutter after a protective stop). Such an attempt is undone and
         # reported as physics_error, never counted as a grasp outcome.
-        physics_error = attempted & ~_finite(d)
+        # (Checked on the attempt's own end state too: teleporting the arm home overwrites
+        # the arm's joints and could hide a NaN there.)
+        physics_error = attempted & ~(_finite(d_after) & _finite(d))
         d = jax.tree_util.tree_map(lambda a, b: jnp.where(physics_error, b, a), d, state.data)
         success = success & ~physics_error
         new_state = state.replace(data=d, attempts=state.attempts + 1)
