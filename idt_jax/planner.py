@@ -120,8 +120,6 @@ class PlannerConfig:
         (half of the generator's smallest gap).
       min_mask_px: smaller masks are rejected (``mask_too_small``).
       window_px: side of the static window the planner works in.
-      subarea_window_px: side of the window around each subarea in which its tile is
-        computed (a subarea's tile reaches only a margin beyond its band).
       background_quantile: quantile of the valid depths taken as the table depth.
     """
 
@@ -145,7 +143,6 @@ class PlannerConfig:
     obstacle_threshold_m: float = 0.025
     min_mask_px: int = 20
     window_px: int = 256
-    subarea_window_px: int = 128
     background_quantile: float = 0.9
 
     def __post_init__(self):
@@ -173,7 +170,6 @@ class PlannerConfig:
             piece_gap_px=max(1.0, self.piece_gap_px * s),
             min_mask_px=max(4, int(round(self.min_mask_px * s * s))),
             window_px=max(32, int(round(self.window_px * s))),
-            subarea_window_px=max(16, int(round(self.subarea_window_px * s))),
         )
 
 
@@ -328,19 +324,38 @@ class MaskGeometry:
     y: jax.Array
 
 
-def _box_in_frame(mask, centroid, phi):
-    x, y = tiles_lib.object_frame_coords(mask.shape, tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
-    xmin, xmax = _masked_min_max(x, mask)
-    ymin, ymax = _masked_min_max(y, mask)
-    return x, y, (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + 1.0) * (ymax - ymin + 1.0), 1.0)
+def _hull_candidates(us, vs, mask):
+    """Each row's leftmost and rightmost mask pixel: (2H, 2) points and (2H,) validity.
+
+    Every vertex of the mask's convex hull is one of them, so the extent of the mask along
+    any direction (a linear function of (u, v)) is the extent of these 2H points."""
+    has = jnp.any(mask, axis=1)
+    big = jnp.float32(1e9)
+    u_lo = jnp.min(jnp.where(mask, us, big), axis=1)
+    u_hi = jnp.max(jnp.where(mask, us, -big), axis=1)
+    rows = vs[:, 0]
+    points = jnp.concatenate([jnp.stack([u_lo, rows], -1), jnp.stack([u_hi, rows], -1)])
+    return points, jnp.concatenate([has, has])
+
+
+def _box_of_points(points, ok, centroid, phi):
+    """Object-frame box (xmin, xmax, ymin, ymax) of points, and its area in whole pixels."""
+    du, dv = points[:, 0] - centroid[0], points[:, 1] - centroid[1]
+    c, s = jnp.cos(phi), jnp.sin(phi)  # the rotation of tiles_lib.object_frame_coords
+    x, y = du * c - dv * s, du * s + dv * c
+    xmin, xmax = _masked_min_max(x, ok)
+    ymin, ymax = _masked_min_max(y, ok)
+    return (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + 1.0) * (ymax - ymin + 1.0), 1.0)
 
 
 def _mask_geometry(us, vs, mask, n) -> MaskGeometry:
     centroid, phi, anisotropy = _pca_rotation(us, vs, mask, n)
+    points, ok = _hull_candidates(us, vs, mask)
     steps = phi + jnp.arange(ISOTROPIC_CANDIDATES) * (0.5 * jnp.pi / ISOTROPIC_CANDIDATES)
-    areas = jax.vmap(lambda p: _box_in_frame(mask, centroid, p)[3])(steps)
+    areas = jax.vmap(lambda p: _box_of_points(points, ok, centroid, p)[1])(steps)
     phi = jnp.where(anisotropy < ISOTROPY_THRESHOLD, steps[jnp.argmin(areas)], phi)
-    x, y, (xmin, xmax, ymin, ymax), a_box = _box_in_frame(mask, centroid, phi)
+    (xmin, xmax, ymin, ymax), a_box = _box_of_points(points, ok, centroid, phi)
+    x, y = tiles_lib.object_frame_coords(mask.shape, tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
     free_ratio = jnp.clip((a_box - n) / a_box * 100.0, 0.0, 100.0)
     box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
     return MaskGeometry(centroid, phi, jnp.stack([xmin, xmax, ymin, ymax]), box_center, free_ratio, x, y)
@@ -498,23 +513,15 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         quality, tile_reference = d_env - d_obj, tile.reference
         free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
     else:  # idt
-        whole_area = tiles_lib.ObjectArea(box_center, jnp.stack([box_w / 2, box_l / 2]), phi)
         s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
         c_xy, c_half, c_band, c_valid, c_of_pixel = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s)
         c_center = jax.vmap(lambda p: _to_image(centroid, p, phi))(c_xy)
-        whole_tile = tiles_lib.make_tile(d_w, whole_area, margin_px, layout)
-        sub = min(config.subarea_window_px, wh, ww)
-
-        def subarea_tile(center, half):
-            # Only a margin beyond the band matters: cut a smaller window around it.
-            t0 = jnp.clip(jnp.round(center[1]).astype(jnp.int32) - sub // 2, 0, wh - sub)
-            l0 = jnp.clip(jnp.round(center[0]).astype(jnp.int32) - sub // 2, 0, ww - sub)
-            crop = jax.lax.dynamic_slice(d_w, (t0, l0), (sub, sub))
-            shift = jnp.stack([l0, t0]).astype(jnp.float32)
-            return tiles_lib.make_tile(crop, tiles_lib.ObjectArea(center - shift, half, phi), margin_px, layout)
-
-        sub_tiles = jax.vmap(subarea_tile)(c_center, c_half)
-        all_tiles = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), whole_tile, sub_tiles)
+        # The whole box first, then every subarea: all share the PCA frame, so one pass.
+        box_xy = jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2])
+        centers_xy = jnp.concatenate([box_xy[None], c_xy])
+        halves = jnp.concatenate([jnp.stack([box_w / 2, box_l / 2])[None], c_half])
+        mean, count = tiles_lib.shared_frame_area_means(d_w, x, y, centers_xy, halves, margin_px, layout)
+        all_tiles = tiles_lib.tile_from_means(mean, count, layout)
         angles = gpem.predict_angle(model, all_tiles.image)
         d_env, d_obj = jax.vmap(lambda t: _ring_stats(t, layout))(all_tiles)
         gq = d_env - d_obj

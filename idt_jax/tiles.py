@@ -322,6 +322,66 @@ def render_tile(values: jax.Array, layout: TileLayout) -> jax.Array:
     return values[..., jnp.asarray(layout.pixel_area)]
 
 
+def shared_frame_area_means(
+    depth: jax.Array, x: jax.Array, y: jax.Array, centers: jax.Array, half_extents: jax.Array, margin, layout: TileLayout
+) -> tuple[jax.Array, jax.Array]:
+    """:func:`area_means` of many object areas that share one rotation, in one pass.
+
+    The planner tiles the whole box and every subarea of an object in the same object
+    frame. Computing each tile on its own visits every pixel once per tile and multiplies
+    (pixels x grid x grid); here every pixel is visited once: the cell edges of all tiles are
+    merged into sorted breakpoints per axis, each pixel falls into one strip cell of that
+    breakpoint grid (one scatter-add of its depth and validity), and a summed-area table of
+    the strip grid gives every tile cell as four look-ups. Cell membership is the same
+    half-open ``[e_i, e_{i+1})`` test as :func:`area_index_map` (the strips between two
+    breakpoints lie wholly inside or outside each cell), so the result equals
+    :func:`area_means` up to float rounding of the pixel coordinates.
+
+    Args:
+      depth: (H, W) metres; holes (0 / NaN / inf) are never averaged in.
+      x, y: (H, W) object-frame coordinates of every pixel, pixels (any common origin).
+      centers: (C, 2) area centres in that frame; half_extents: (C, 2).
+      margin: context margin, pixels (scalar).
+      layout: the tile layout.
+
+    Returns:
+      ``(mean, count)``: (C, A) float32 mean depth (0 where count is 0) and (C, A) int32.
+    """
+    depth = jnp.asarray(depth, jnp.float32)
+    margin = jnp.asarray(margin, jnp.float32)
+    row_edges = centers[:, 1:2] + jax.vmap(lambda h: layout.edges(h, margin))(half_extents[:, 1])  # (C, G+1)
+    col_edges = centers[:, 0:1] + jax.vmap(lambda h: layout.edges(h, margin))(half_extents[:, 0])
+    by, bx = jnp.sort(row_edges.reshape(-1)), jnp.sort(col_edges.reshape(-1))
+    ny, nx = by.size + 1, bx.size + 1
+    # Strip of each pixel: how many breakpoints lie at or below its coordinate.
+    strip_y = jnp.searchsorted(by, y.reshape(-1), side="right")
+    strip_x = jnp.searchsorted(bx, x.reshape(-1), side="right")
+    ok = valid_depth(depth).reshape(-1)
+    # Depths relative to one level keep the float32 prefix sums precise to well under 0.1 mm.
+    level = jnp.sum(jnp.where(ok, depth.reshape(-1), 0.0)) / jnp.maximum(jnp.sum(ok), 1)
+    weights = jnp.stack([jnp.where(ok, depth.reshape(-1) - level, 0.0), ok.astype(jnp.float32)], -1)
+    hist = jax.ops.segment_sum(weights, strip_y * nx + strip_x, num_segments=ny * nx).reshape(ny, nx, 2)
+    table = jnp.pad(jnp.cumsum(jnp.cumsum(hist, 0), 1), ((1, 0), (1, 0), (0, 0)))  # table[i, j] = sum over a < i, b < j
+    # Cell [e_i, e_{i+1}) holds the strips s with #(B < e_i) < s <= #(B < e_{i+1}).
+    ry = jnp.searchsorted(by, row_edges, side="left") + 1  # (C, G+1)
+    rx = jnp.searchsorted(bx, col_edges, side="left") + 1
+    y0, y1 = ry[:, :-1, None], ry[:, 1:, None]  # (C, G, 1)
+    x0, x1 = rx[:, None, :-1], rx[:, None, 1:]  # (C, 1, G)
+    cells = table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]  # (C, G, G, 2)
+    to_area = jnp.asarray(np.eye(layout.n_areas, dtype=np.float32)[layout.cell_area.reshape(-1)])  # (G*G, A)
+    sums = jnp.einsum("cgk,ga->cak", cells.reshape(cells.shape[0], -1, 2), to_area)
+    count = jnp.round(sums[..., 1]).astype(jnp.int32)
+    mean = jnp.where(count > 0, sums[..., 0] / jnp.maximum(count, 1) + level, 0.0)
+    return mean, count
+
+
+def tile_from_means(mean: jax.Array, count: jax.Array, layout: TileLayout) -> Tile:
+    """Tile(s) from per-area means and counts ((..., A) each): fill, normalise, draw."""
+    valid = count > 0
+    values, filled, reference = normalise_areas(mean, valid, layout)
+    return Tile(image=render_tile(values, layout), area_depth=filled, valid=valid, reference=reference)
+
+
 def make_tile(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -> Tile:
     """The irregular (or modified) average filter: depth image + object area -> Tile.
 
@@ -332,6 +392,4 @@ def make_tile(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) ->
       layout: ``IAF17``, ``MAF9`` or another TileLayout.
     """
     mean, count = area_means(depth, area, margin, layout)
-    valid = count > 0
-    values, filled, reference = normalise_areas(mean, valid, layout)
-    return Tile(image=render_tile(values, layout), area_depth=filled, valid=valid, reference=reference)
+    return tile_from_means(mean, count, layout)

@@ -80,6 +80,30 @@ def test_area_means_match_pixel_loop_reference(layout):
         done += 1
 
 
+
+@pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
+def test_shared_frame_means_match_pixel_loop_reference(layout):
+    """Many areas in one frame (the planner's whole box + subareas), one pass, same means."""
+    rng = np.random.default_rng(1)
+    # Overlapping areas, one sharing edges with another, one partly off the image.
+    centers = np.array([[0.0, 0.0], [1.5, -4.0], [1.5, 2.0], [-6.0, 9.0], [14.0, 0.0]])
+    halves = np.array([[4.0, 8.0], [2.5, 3.0], [2.5, 3.0], [3.0, 2.0], [5.0, 5.0]])
+    while True:  # a case with no pixel on an edge: float32 and float64 agree on every cell
+        depth, center, _, rot, margin = random_case(rng)
+        ex, ey = np.array([math.cos(rot), -math.sin(rot)]), np.array([math.sin(rot), math.cos(rot)])
+        refs = [
+            reference_area_means(depth.astype(np.float64), center + c[0] * ex + c[1] * ey, h, rot, margin, layout)
+            for c, h in zip(centers, halves)
+        ]
+        if min(r[2] for r in refs) > 1e-3:
+            break
+    frame = ObjectArea(jnp.asarray(center, jnp.float32), jnp.ones(2), jnp.float32(rot))
+    x, y = tiles.object_frame_coords(depth.shape, frame)
+    mean, count = tiles.shared_frame_area_means(depth, x, y, jnp.asarray(centers), jnp.asarray(halves), margin, layout)
+    for i, (ref_mean, ref_count, _) in enumerate(refs):
+        np.testing.assert_array_equal(np.asarray(count[i]), ref_count)
+        np.testing.assert_allclose(np.asarray(mean[i]), ref_mean, rtol=1e-5, atol=1e-6)
+
 def test_holes_never_averaged_and_empty_areas_flagged():
     depth = np.full((40, 40), 0.8, np.float32)
     depth[:, :18] = np.nan  # the left column of cells (u in [12, 18)) has no reading
