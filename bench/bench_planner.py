@@ -4,7 +4,8 @@
     python bench/bench_planner.py --small    # CPU: latency + small batches
 
 Scenes are drawn here: 5 objects (bars, a C, a banana arc, a disc) on a table at 0.6 m.
-Latency: ``plan_scene`` jitted, median of 20 calls after a warm-up. Throughput:
+Latency: ``plan_scene`` jitted, median of 20 calls after a warm-up, at full resolution and
+with ``downsample=2`` (planning on every 2nd pixel, grasps returned in 640x480 pixels). Throughput:
 ``plan_scene`` over N device-resident scenes, vmapped in chunks of 64 scenes
 (``lax.map(batch_size=64)``) so memory stays bounded, median of 5 calls.
 """
@@ -42,12 +43,13 @@ def main():
     rng = np.random.default_rng(0)
     depth, seg = draw_scene(rng)
     rows = []
-    for method in planner.METHODS:
-        f = jax.jit(lambda d, s, m=method: planner.plan_scene(d, s, method=m, max_objects=5))
-        d, s = jnp.asarray(depth), jnp.asarray(seg)
-        t = median_time(lambda: f(d, s), 20)
-        rows.append(("latency", method, 1, t * 1e3, 5 / t))
-        print(rows[-1], flush=True)
+    for down in (1, 2):
+        for method in planner.METHODS:
+            f = jax.jit(lambda d, s, m=method, f=down: planner.plan_scene(d, s, method=m, max_objects=5, downsample=f))
+            d, s = jnp.asarray(depth), jnp.asarray(seg)
+            t = median_time(lambda: f(d, s), 20)
+            rows.append(("latency" if down == 1 else "latency, downsample=2", method, 1, t * 1e3, 5 / t))
+            print(rows[-1], flush=True)
     sizes = [1, 8] if args.small else [1, 64, 1024]
     scenes = [draw_scene(rng) for _ in range(8)]
     for n in sizes:

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
@@ -201,7 +202,9 @@ def _check_images(depth, mask_or_seg, what):
         raise ValueError(f"{what} shape {jnp.shape(mask_or_seg)} differs from depth shape {jnp.shape(depth)}")
 
 
-def plan_grasp(depth, mask, *, method="idt", params=None, config=PlannerConfig(), background=None) -> Grasp:
+def plan_grasp(
+    depth, mask, *, method="idt", params=None, config=PlannerConfig(), background=None, downsample=1
+) -> Grasp:
     """Plans one grasp for one object.
 
     Args:
@@ -209,51 +212,108 @@ def plan_grasp(depth, mask, *, method="idt", params=None, config=PlannerConfig()
       mask: (H, W) bool, the object's pixels.
       method: ``idt``, ``maf`` or ``pca``.
       params: a :class:`idt_jax.gpem.GPEM` for the method's layout; None = the shipped one.
-      config: :class:`PlannerConfig` for this camera.
+      config: :class:`PlannerConfig` for this camera (at the resolution of ``depth``).
       background: () table depth, metres; None = estimated from ``depth``.
+      downsample: plan on an image ``downsample`` times smaller per side (see
+        :func:`plan_scene`); ``u``, ``v`` come back in the pixels of ``depth``.
     """
     _check_method(method)
     _check_images(depth, mask, "mask")
+    _check_downsample(depth, downsample)
     if params is None:
         params = default_params(method)
     if background is None:
         background = estimate_background(depth, config)
-    return _plan_jit(jnp.asarray(depth, jnp.float32), jnp.asarray(mask, bool), params, background, method, config)
+    return _plan_jit(
+        jnp.asarray(depth, jnp.float32), jnp.asarray(mask, bool), params, background, method, config, downsample
+    )
 
 
-def plan_scene(depth, segmentation, *, method="idt", params=None, config=PlannerConfig(), max_objects=8) -> Grasp:
+def plan_scene(
+    depth, segmentation, *, method="idt", params=None, config=PlannerConfig(), max_objects=8, downsample=1
+) -> Grasp:
     """Plans a grasp for every object id 1..max_objects of a segmentation (0 = background).
 
     Returns a Grasp whose fields have a leading axis of ``max_objects``: entry i is object
     id ``i + 1`` (``reason == empty_mask`` where that id is absent).
+
+    ``downsample=f`` plans on every f-th pixel of each row and column (real readings, no
+    blending of object edges with the table), with ``config.for_camera`` of that smaller
+    image, and returns ``u``, ``v`` in the pixels of ``depth``. The work is about f^2
+    times less (``bench/bench_planner.py``) for grasps about one small pixel less precise.
+    H and W must be multiples of f.
     """
     _check_method(method)
     _check_images(depth, segmentation, "segmentation")
+    _check_downsample(depth, downsample)
     if params is None:
         params = default_params(method)
     return _plan_scene_jit(
-        jnp.asarray(depth, jnp.float32), jnp.asarray(segmentation, jnp.int32), params, method, config, max_objects
+        jnp.asarray(depth, jnp.float32),
+        jnp.asarray(segmentation, jnp.int32),
+        params,
+        method,
+        config,
+        max_objects,
+        downsample,
     )
 
 
+def _check_downsample(depth, factor):
+    h, w = jnp.shape(depth)
+    if not isinstance(factor, int) or factor < 1 or h % factor or w % factor:
+        raise ValueError(f"downsample must be an int >= 1 dividing the image shape {(h, w)}, got {factor!r}")
+
+
+def _subsample(image, f):
+    """Every f-th pixel per axis, starting at f // 2: real readings, never a blend of an
+    object's edge with the table behind it (a blended depth back-projects to the wrong place)."""
+    return image[f // 2 :: f, f // 2 :: f]
+
+
+def _small_config(config: PlannerConfig, f: int) -> PlannerConfig:
+    """``config`` for the subsampled image: small pixel i is full pixel f * i + f // 2."""
+    k, o = config.intrinsics, f // 2
+    small = k.replace(fx=k.fx / f, fy=k.fy / f, cx=(k.cx - o) / f, cy=(k.cy - o) / f, width=k.width // f, height=k.height // f)
+    return config.for_camera(small)
+
+
+def _to_full_pixels(grasp: Grasp, f: int) -> Grasp:
+    return grasp.replace(u=grasp.u * f + f // 2, v=grasp.v * f + f // 2)
+
+
 def estimate_background(depth, config=PlannerConfig()):
-    """Table depth: a high quantile of the valid depths (every 4th pixel), metres; 0 if none."""
-    d = jnp.asarray(depth, jnp.float32)[::4, ::4].reshape(-1)
+    """Table depth: a high quantile of the valid depths, metres; 0 if none.
+
+    Sampled on a regular grid of about 4,800 pixels (every 4th pixel per axis at 320 x 240,
+    every 8th at 640 x 480): a quantile needs a sort, and more samples do not move it."""
+    depth = jnp.asarray(depth, jnp.float32)
+    stride = max(1, round(math.sqrt(depth.size / 4800)))
+    d = depth[::stride, ::stride].reshape(-1)
     ok = tiles_lib.valid_depth(d)
     q = jnp.nanquantile(jnp.where(ok, d, jnp.nan), config.background_quantile)
     return jnp.where(jnp.any(ok), q, 0.0)
 
 
-@functools.partial(jax.jit, static_argnames=("method", "config"))
-def _plan_jit(depth, mask, params, background, method, config):
-    return _plan(depth, mask, params, background, method, config)
+@functools.partial(jax.jit, static_argnames=("method", "config", "downsample"))
+def _plan_jit(depth, mask, params, background, method, config, downsample):
+    if downsample == 1:
+        return _plan(depth, mask, params, background, method, config)
+    small = _small_config(config, downsample)
+    grasp = _plan(_subsample(depth, downsample), _subsample(mask, downsample), params, background, method, small)
+    return _to_full_pixels(grasp, downsample)
 
 
-@functools.partial(jax.jit, static_argnames=("method", "config", "max_objects"))
-def _plan_scene_jit(depth, segmentation, params, method, config, max_objects):
+@functools.partial(jax.jit, static_argnames=("method", "config", "max_objects", "downsample"))
+def _plan_scene_jit(depth, segmentation, params, method, config, max_objects, downsample):
     background = estimate_background(depth, config)
     ids = jnp.arange(1, max_objects + 1)
-    return jax.vmap(lambda i: _plan(depth, segmentation == i, params, background, method, config))(ids)
+    if downsample == 1:
+        return jax.vmap(lambda i: _plan(depth, segmentation == i, params, background, method, config))(ids)
+    small = _small_config(config, downsample)
+    small_depth, small_seg = _subsample(depth, downsample), _subsample(segmentation, downsample)
+    plan = lambda i: _to_full_pixels(_plan(small_depth, small_seg == i, params, background, method, small), downsample)
+    return jax.vmap(plan)(ids)
 
 
 # ---------------------------------------------------------------------------------------

@@ -278,6 +278,30 @@ def test_plan_scene_matches_single_object_planning():
             np.testing.assert_allclose(np.asarray(getattr(grasps, k))[i], v, atol=1e-4, err_msg=k)
 
 
+
+def test_downsampled_planning_agrees_with_full_resolution():
+    """downsample=2 plans on every 2nd pixel and returns full-resolution pixels: the same
+    objects valid, centres within a small pixel, metric widths within 3 mm."""
+    seg = np.zeros((H, W), np.int32)
+    masks = [rectangle(150, 140, 30, 90, 20), rectangle(470, 160, 36, 60, -35), banana(320, 330, 90, 24, 120, 10)]
+    for i, m in enumerate(masks):
+        seg[m] = i + 1
+    depth = np.full((H, W), TABLE, np.float32)
+    depth[seg > 0] = TOP
+    for method in ("pca", "idt"):
+        full = planner.plan_scene(depth, seg, method=method, max_objects=3)
+        half = planner.plan_scene(depth, seg, method=method, max_objects=3, downsample=2)
+        np.testing.assert_array_equal(np.asarray(half.valid), np.asarray(full.valid))
+        np.testing.assert_array_equal(np.asarray(half.branch), np.asarray(full.branch))
+        np.testing.assert_allclose(np.asarray(half.width), np.asarray(full.width), atol=0.003)
+        # Whole-box grasps (the two bars) land on the same spot; the banana's band may differ.
+        for i in (0, 1):
+            assert abs(float(half.u[i] - full.u[i])) <= 2.0 and abs(float(half.v[i] - full.v[i])) <= 2.0
+            assert angle_diff_deg(math.degrees(half.angle[i]), math.degrees(full.angle[i])) < 3.0
+    assert seg[int(round(float(half.v[2]))), int(round(float(half.u[2])))] == 3  # idt: on the banana
+    with pytest.raises(ValueError, match="downsample"):
+        planner.plan_scene(depth, seg, downsample=7)
+
 def test_vmap_over_scenes():
     masks = np.stack([rectangle(300, 240, 30, 90, r) for r in (0, 30, 60)])
     depths = np.stack([scene(m) for m in masks])
