@@ -147,6 +147,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                         quality=round(float(a.quality[s, t]), 4),
                         branch=int(a.branch[s, t]),
                     ),
+                    tcp_xyz=[round(float(x), 4) for x in np.asarray(a.tcp[s, t])],
                 )
             )
     return rows

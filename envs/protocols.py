@@ -53,6 +53,7 @@ class Attempts:
     branch: jax.Array
     physics_error: jax.Array  # bool: MJX returned NaN; the attempt was undone, not counted
     blocked_by: jax.Array  # int32 index into clutter.BLOCKED_BY
+    tcp: jax.Array  # (3,) world TCP position commanded for the grasp, metres
 
 
 @struct.dataclass
@@ -69,7 +70,7 @@ def _choose(policies, method_index, depth, seg, key):
     return jax.lax.switch(method_index, policies, depth, seg, key)
 
 
-def _record(attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempts:
+def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempts:
     physics_error = attempted & (info.reason == clutter.PHYSICS_ERROR)
     counted = attempted & ~physics_error
     return Attempts(
@@ -88,7 +89,13 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempts:
         branch=grasp.branch,
         physics_error=physics_error,
         blocked_by=info.blocked_by,
+        tcp=_tcp(env, grasp),
     )
+
+
+def _tcp(env, grasp):
+    command = env.grasp_command(grasp)
+    return jnp.stack([command.x, command.y, command.z])
 
 
 def _keep(flag, new, old):
@@ -119,7 +126,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         depth, seg = env.observe(state, k_obs)
         grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
         new_state, info = env.execute_grasp(state, grasp, target_slot=target)
-        record = _record(present, target, state.slot_object[target - 1], info, grasp)
+        record = _record(env, present, target, state.slot_object[target - 1], info, grasp)
         return _keep(present, new_state, state), record
 
     state, attempts = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
@@ -140,7 +147,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         grasp = _choose(policies, method_index, depth, seg, k_policy)
         attempted = ~done & grasp.valid
         new_state, info = env.execute_grasp(state, grasp)
-        record = _record(attempted, info.target_slot, info.target_object, info, grasp)
+        record = _record(env, attempted, info.target_slot, info.target_object, info, grasp)
         counted = record.counted
         state = _keep(counted, new_state, state)
         # A physics error counts as a failure for the stopping rule (else it could repeat).
