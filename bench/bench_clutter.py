@@ -46,10 +46,11 @@ def timed(fn, *args, repeats=2):
     return best, out
 
 
-def wait_for(path, timeout_s):
-    """Lets another job on the same GPU finish first (compile in parallel, time alone)."""
+def wait_for(paths, timeout_s):
+    """Lets other jobs on the same machine finish first (compile in parallel, time alone):
+    waits until every file in ``paths`` exists."""
     t = time.perf_counter()
-    while path and not os.path.exists(path) and time.perf_counter() - t < timeout_s:
+    while not all(os.path.exists(p) for p in paths) and time.perf_counter() - t < timeout_s:
         time.sleep(1.0)
     return time.perf_counter() - t
 
@@ -66,11 +67,14 @@ def main():
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--ray_chunks", type=int, default=16)
-    p.add_argument("--wait_for", default="", help="time only once this file exists (another job done)")
+    p.add_argument("--wait_for", nargs="*", default=[], help="time only once these files exist (other jobs done)")
+    p.add_argument("--compiled_marker", default="", help="file to create once this world count is compiled")
     p.add_argument("--wait_timeout_s", type=float, default=600.0)
     p.add_argument("--out", default="")
+    p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names (the model holds all of them)")
     a = p.parse_args()
-    env = envs.make("ur5_clutter", object_set="exp2", image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
+    object_set = a.object_set if a.object_set in ("exp1", "exp2") else a.object_set.split(",")
+    env = envs.make("ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
     pcfg = env.planner_config()
     params = planner.default_params("idt")
     steps_per_attempt = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
@@ -95,6 +99,8 @@ def main():
         plan, c_plan = compiled(plan_v, *img_shape)
         attempt, c_att = compiled(attempt_v, s_shape, g_shape)
         print(f"{n} worlds compiled: reset {c_reset:.0f} s, observe {c_obs:.0f} s, plan {c_plan:.0f} s, attempt {c_att:.0f} s", flush=True)
+        if a.compiled_marker:
+            open(a.compiled_marker, "w").close()
         waited = wait_for(a.wait_for, a.wait_timeout_s)
         t_reset, states = timed(reset, keys, repeats=1)
         if c_rate is None:
@@ -123,7 +129,7 @@ def main():
         print(json.dumps(row), flush=True)
         if a.out:
             with open(a.out, "w") as f:
-                json.dump(dict(device=device, c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
+                json.dump(dict(device=device, object_set=a.object_set, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
     print(f"{steps_per_attempt} physics steps per attempt (incl. the settle after it); {a.width}x{a.height} images")
     print("| worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
     print("|---:|---:|---:|---:|---:|---:|---:|---|---:|")

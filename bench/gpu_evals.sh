@@ -9,6 +9,7 @@ out=${1:?output folder}; shift
 mkdir -p "$out"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false  # two processes on one card, memory on demand
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
+python3 bench/check_precision.py 2>&1 | grep -v -i warp | tee "$out/check_precision.txt"
 run_eval() {  # name, flags...
   local name=$1; shift
   local t0=$SECONDS

@@ -35,6 +35,7 @@ from envs import grasp_execution as ge
 from envs import gripper, objects, scene
 from idt_jax import camera as camera_lib
 from idt_jax import planner as planner_lib
+from idt_jax.numerics import full_precision
 
 ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target", "physics_error")
 # What a ``blocked`` attempt's protective stop pressed into (StepInfo.blocked_by).
@@ -244,6 +245,7 @@ class ClutterEnv:
         n = max(1, int(round(seconds / float(self.model.opt.timestep))))
         return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(self.mx, dd), d)
 
+    @full_precision
     def reset(self, key, object_mask=None) -> State:
         """A new settled scene. ``object_mask`` ((len(object_names),) bool, see
         :meth:`object_mask`) restricts which objects are drawn; it must allow at least
@@ -301,6 +303,7 @@ class ClutterEnv:
         dist, geom = jax.lax.map(cast, dirs.reshape(chunks, -1, 3))
         return dist.reshape(-1), geom.reshape(-1)
 
+    @full_precision
     def observe(self, state: State, key=None):
         """-> depth (H, W) float32 metres along the optical axis (0 = no return), and
         segmentation (H, W) int32 slot ids (0 = table). ``key`` draws the optional depth
@@ -315,6 +318,7 @@ class ClutterEnv:
             depth = jnp.where(jax.random.uniform(kh, depth.shape) < c.depth_hole_fraction, 0.0, depth)
         return depth.astype(jnp.float32), seg
 
+    @full_precision
     def slot_at_pixel(self, state, u, v):
         """Slot id (0 = table / nothing) seen through pixel (u, v) (one ray)."""
         k = self.intrinsics
@@ -330,6 +334,7 @@ class ClutterEnv:
         z = jnp.maximum(pose.position[2] - self.config.grasp_depth_offset_m, self.config.min_grasp_height_m)
         return ge.GraspCommand(pose.position[0], pose.position[1], z, pose.yaw, grasp.width)
 
+    @full_precision
     def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None):
         """Executes ``grasp``; target = the object under the grasp centre unless given.
 

@@ -38,6 +38,7 @@ from flax import struct
 from mujoco import mjx
 
 from envs import gripper, scene, ur5
+from idt_jax.numerics import full_precision
 
 REASONS = ("ok", "unreachable", "blocked", "missed", "slipped")
 OK, UNREACHABLE, BLOCKED, MISSED, SLIPPED = range(len(REASONS))
@@ -100,6 +101,7 @@ def flange_pose_in_base(x, y, z, yaw):
     return jnp.concatenate([jnp.concatenate([R, p[:, None]], 1), jnp.array([[0.0, 0.0, 0.0, 1.0]])], 0)
 
 
+@full_precision
 def topdown_ik(x, y, z, yaw, q_reference):
     """Joint angles (6,) for a top-down TCP pose (world), the solution for yaw or yaw + pi
     nearest ``q_reference``; and whether the pose is reachable."""
@@ -110,6 +112,7 @@ def topdown_ik(x, y, z, yaw, q_reference):
     return jnp.where(cost_a <= cost_b, qa, qb), oka | okb
 
 
+@full_precision
 def tcp_pose(q):
     """World TCP position (3,) and closing-direction yaw for arm angles q (6,)."""
     T = ur5.forward_kinematics_jnp(q)
@@ -185,6 +188,7 @@ def make_grasp_executor(
         s = jnp.clip((t - start) / (end - start), 0.0, 1.0)
         return 0.5 - 0.5 * jnp.cos(jnp.pi * s)
 
+    @full_precision
     def execute(d: mjx.Data, command: GraspCommand, target):
         x, y, z, yaw = command.x, command.y, command.z, command.yaw
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)

@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from idt_jax.numerics import full_precision
+
 # Standard DH parameters of the UR5 (CB3), Universal Robots' published values.
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
@@ -146,6 +148,7 @@ def _dh_jnp(theta, d, a, alpha):
     )
 
 
+@full_precision
 def forward_kinematics_jnp(q):
     """:func:`forward_kinematics` in JAX: q (..., 6) -> flange pose (..., 4, 4)."""
     T = jnp.broadcast_to(jnp.eye(4), q.shape[:-1] + (4, 4))
@@ -166,6 +169,7 @@ def _wrap_pi(a):
     return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
 
 
+@full_precision
 def ik_all_branches(T_flange):
     """All eight analytic IK solutions for a flange pose in the base frame.
 
@@ -226,6 +230,7 @@ def ik_all_branches(T_flange):
     return _wrap_pi(q.reshape(8, 6)), ok.reshape(8) & ok_shoulder
 
 
+@full_precision
 def inverse_kinematics(T_flange, q_reference, tolerance_m=1e-4):
     """The analytic IK branch nearest ``q_reference``.
 

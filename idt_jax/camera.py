@@ -10,6 +10,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from flax import struct
 
+from idt_jax.numerics import full_precision
+
 
 @struct.dataclass
 class Intrinsics:
@@ -48,6 +50,7 @@ def camera_to_pixel(p_cam, k: Intrinsics):
     return k.fx * p_cam[..., 0] / z + k.cx, k.fy * p_cam[..., 1] / z + k.cy, z
 
 
+@full_precision
 def transform(T, p):
     """Applies a 4 x 4 homogeneous transform to points (..., 3)."""
     return p @ T[:3, :3].T + T[:3, 3]
@@ -86,6 +89,7 @@ def wrap_half_pi(a):
     return (a + jnp.pi / 2) % jnp.pi - jnp.pi / 2
 
 
+@full_precision
 def grasp_to_world(u, v, angle, depth, k: Intrinsics, T_world_camera) -> GripperPose:
     """Image-plane grasp -> world gripper pose.
 

@@ -44,6 +44,7 @@ from flax import struct
 
 from idt_jax import camera as camera_lib
 from idt_jax import datagen, gpem
+from idt_jax.numerics import full_precision
 from idt_jax import tiles as tiles_lib
 from idt_jax.camera import Intrinsics
 
@@ -515,6 +516,7 @@ def _divided_candidates(x, y, mask, box, config, s):
     return center, half, band_of, valid, cand
 
 
+@full_precision
 def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Grasp:
     h, w = depth.shape
     k = config.intrinsics
@@ -672,6 +674,7 @@ def insertion_depth(height_m, config: PlannerConfig = PlannerConfig()):
     )
 
 
+@full_precision
 def grasp_pose(grasp: Grasp, config: PlannerConfig, T_world_camera) -> camera_lib.GripperPose:
     """World-frame top-down gripper pose of a planned grasp (see :mod:`idt_jax.camera`)."""
     return camera_lib.grasp_to_world(grasp.u, grasp.v, grasp.angle, grasp.depth, config.intrinsics, T_world_camera)

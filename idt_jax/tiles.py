@@ -282,8 +282,10 @@ def area_means(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -
     ok = valid_depth(depth).reshape(-1)
     vals = jnp.where(ok, depth.reshape(-1), 0.0)
     rows = row_hot.astype(jnp.float32)
-    cell_sum = (rows * vals[:, None]).T @ col_hot.astype(jnp.float32)  # (G, G)
-    cell_count = (rows * ok[:, None]).T @ col_hot.astype(jnp.float32)
+    # Explicit float32 products: TF32 (a GPU's default) would round the depths to ~1 mm
+    # and the pixel counts above 2048.
+    cell_sum = jnp.matmul((rows * vals[:, None]).T, col_hot.astype(jnp.float32), precision="highest")  # (G, G)
+    cell_count = jnp.matmul((rows * ok[:, None]).T, col_hot.astype(jnp.float32), precision="highest")
     cell_area = jnp.asarray(layout.cell_area.reshape(-1))
     total = jax.ops.segment_sum(cell_sum.reshape(-1), cell_area, num_segments=layout.n_areas)
     count = jax.ops.segment_sum(cell_count.reshape(-1), cell_area, num_segments=layout.n_areas)
@@ -369,7 +371,7 @@ def shared_frame_area_means(
     x0, x1 = rx[:, None, :-1], rx[:, None, 1:]  # (C, 1, G)
     cells = table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]  # (C, G, G, 2)
     to_area = jnp.asarray(np.eye(layout.n_areas, dtype=np.float32)[layout.cell_area.reshape(-1)])  # (G*G, A)
-    sums = jnp.einsum("cgk,ga->cak", cells.reshape(cells.shape[0], -1, 2), to_area)
+    sums = jnp.einsum("cgk,ga->cak", cells.reshape(cells.shape[0], -1, 2), to_area, precision="highest")
     count = jnp.round(sums[..., 1]).astype(jnp.int32)
     mean = jnp.where(count > 0, sums[..., 0] / jnp.maximum(count, 1) + level, 0.0)
     return mean, count
