@@ -13,13 +13,15 @@ command -> position-servo targets.
 
 An attempt: the arm is placed at the pre-grasp pose above the target, fingers open (it
 reaches there through free space above the clutter: that transit is not simulated); then,
-in simulated time, settle, descend along a straight vertical line (guarded: the command
-never leads the measured TCP by more than ``guard_lead_m``, as a force-limited robot stops
-on contact), dwell, close, lift, hold. Failure reasons:
+in simulated time, settle, descend along a straight vertical line (guarded: the descent
+stops where a pad or the palm presses ``stop_penetration_m`` into anything, as a
+force-limited robot stops on contact), dwell, close, lift, hold. Failure reasons:
 
 - ``unreachable``: no IK solution for the pre-grasp, grasp or lift pose (nothing moves);
 - ``blocked``: the guarded descent stopped, or after the dwell the TCP is still more than
-  ``block_tolerance_m`` above the grasp depth; the gripper then lifts without closing;
+  ``block_tolerance_m`` above the grasp depth; the gripper then lifts without closing
+  (only with ``GraspSchedule.protective_stop``, the default; without it the arm drives on
+  and closes wherever it got to);
 - ``slipped``: both pads touched the target when closing ended, but not at the end;
 - ``missed``: anything else that is not a success (closed on air or on another object).
 
@@ -61,6 +63,10 @@ class GraspSchedule:
     stop_penetration_m: float = 0.002
     block_tolerance_m: float = 0.008
     control_substeps: int = 2  # physics steps per IK / servo update
+    # True: a force-limited robot that stops its descent on contact (``blocked``). False: a
+    # plain position-controlled arm that drives to the grasp depth whatever is under the
+    # fingers (the servos push as hard as their gains allow), then closes and lifts.
+    protective_stop: bool = True
 
     def phase_ends(self):
         ends = np.cumsum([self.settle_s, self.descend_s, self.dwell_s, self.close_s, self.lift_s, self.hold_s])
@@ -214,10 +220,11 @@ def make_grasp_executor(
                 z + (z_lift - z) * smooth(ahead, t_close, t_lift),
             )
             pressing, pressed_body = _gripper_pressing(d, schedule.stop_penetration_m)
-            pressed = (t < t_dwell) & ~blocked & pressing
+            pressed = schedule.protective_stop & (t < t_dwell) & ~blocked & pressing
             z_stop = jnp.where(pressed, tcp_z, z_stop)
             blocked_by = jnp.where(pressed, pressed_body, blocked_by)
-            blocked = blocked | pressed | ((k == k_check) & (tcp_z - z > schedule.block_tolerance_m))
+            short = schedule.protective_stop & (k == k_check) & (tcp_z - z > schedule.block_tolerance_m)
+            blocked = blocked | pressed | short
             z_cmd = jnp.where(blocked, jnp.maximum(z_nominal, z_stop), z_nominal)
             closing = (t >= t_dwell) & ~blocked
             grip = jnp.where(

@@ -107,3 +107,26 @@ def test_unreachable_leaves_the_world_untouched(outcome):
     a = handles.object_qpos[0]
     np.testing.assert_allclose(np.asarray(d.qpos[i, a : a + 3]), [0.0, 0.0, 0.0005], atol=1e-6)
     assert float(info.sim_time_s[i]) == 0.0
+
+
+def test_without_protective_stop_the_arm_drives_on():
+    """protective_stop=False (a plain position-controlled arm): a finger landing on the
+    neighbour is never ``blocked``; the arm presses on, closes and lifts; no NaN."""
+    model, handles = scene.compile_scene([BLOCK, BLOCK])
+    mx = mjx.put_model(model)
+    d0 = ge.place_arm(mjx.make_data(mx), handles, jnp.asarray(ge.home_configuration()), 0.04)
+    execute = ge.make_grasp_executor(mx, handles, ge.GraspSchedule(protective_stop=False))
+
+    @jax.jit
+    def attempt(d_init):
+        qpos = d_init.qpos
+        for i, px in enumerate((0.0, 0.055)):  # the "finger lands on it" case above
+            a = handles.object_qpos[i]
+            qpos = qpos.at[a : a + 3].set(jnp.stack([jnp.float32(px), 0.0, 0.0005]))
+        d = scene.forward(mx, d_init.replace(qpos=qpos))
+        return execute(d, ge.GraspCommand(0.0, 0.0, jnp.float32(GRASP_Z), 0.0, jnp.float32(WIDTH)), 0)
+
+    d, info = attempt(jax.lax.optimization_barrier(d0))
+    assert ge.REASONS[int(info.reason)] != "blocked"
+    assert int(info.blocked_by) == -1
+    assert bool(jnp.all(jnp.isfinite(d.qpos)))

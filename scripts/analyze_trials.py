@@ -1,0 +1,63 @@
+"""Failure analysis of an evaluation's ``trials.jsonl``: where and why attempts fail.
+
+    python scripts/analyze_trials.py workdirs/eval_paper/trials.jsonl [--objects clamp yellow_duckie]
+
+Prints, per experiment and method: failure reasons (% of counted attempts), what blocked
+descents pressed into, physics errors per object; for each object asked for: its reasons
+and success per planner branch, and the mean commanded TCP height; and where
+``unreachable`` attempts were commanded (x, y, z ranges).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+
+import numpy as np
+
+
+def pct(counter, total):
+    return ", ".join(f"{k} {100 * v / max(total, 1):.1f}" for k, v in counter.most_common())
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("trials")
+    p.add_argument("--objects", nargs="*", default=["clamp", "yellow_duckie", "spoon", "banana", "dumbbell"])
+    a = p.parse_args()
+    rows = [json.loads(line) for line in open(a.trials)]
+    groups = collections.defaultdict(list)
+    for r in rows:
+        groups[(r["setting"], r["experiment"], r["method"])].append(r)
+    for (setting, exp, method), rs in sorted(groups.items()):
+        counted = [r for r in rs if r["counted"]]
+        n = len(counted)
+        print(f"\n== setting {setting} {exp} {method}: {n} counted, success {100 * np.mean([r['success'] for r in counted]):.1f}%")
+        print("   reasons %:", pct(collections.Counter(r["reason"] for r in counted), n))
+        blocked = [r for r in counted if r["reason"] == "blocked"]
+        print("   blocked by (% of blocked):", pct(collections.Counter(r.get("blocked_by", "?") for r in blocked), len(blocked)))
+        errors = [r for r in rs if not r["counted"]]
+        if errors:
+            print(f"   physics errors: {len(errors)};", dict(collections.Counter(r["object"] for r in errors)))
+        unreachable = [r for r in counted if r["reason"] == "unreachable" and "tcp_xyz" in r]
+        if unreachable:
+            xyz = np.array([r["tcp_xyz"] for r in unreachable])
+            print(f"   unreachable at x {xyz[:, 0].min():.3f}..{xyz[:, 0].max():.3f}, y {xyz[:, 1].min():.3f}..{xyz[:, 1].max():.3f}, "
+                  f"z {xyz[:, 2].min():.3f}..{xyz[:, 2].max():.3f} (median z {np.median(xyz[:, 2]):.3f})")
+        for obj in a.objects:
+            ro = [r for r in counted if r["object"] == obj]
+            if not ro:
+                continue
+            by_branch = collections.defaultdict(list)
+            for r in ro:
+                by_branch[r["grasp"]["branch"]].append(r["success"])
+            branches = ", ".join(f"branch {b}: {100 * np.mean(v):.0f}% of {len(v)}" for b, v in sorted(by_branch.items()))
+            z = np.mean([r["tcp_xyz"][2] for r in ro]) if "tcp_xyz" in ro[0] else float("nan")
+            widths = np.mean([r["grasp"]["width"] for r in ro])
+            print(f"   {obj}: {100 * np.mean([r['success'] for r in ro]):.0f}% of {len(ro)}; {branches}; mean width {1000 * widths:.0f} mm, "
+                  f"mean tcp z {1000 * z:.0f} mm; reasons: {pct(collections.Counter(r['reason'] for r in ro), len(ro))}")
+
+
+if __name__ == "__main__":
+    main()
