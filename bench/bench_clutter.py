@@ -25,7 +25,7 @@ import numpy as np
 import c_mujoco  # bench/c_mujoco.py (this script's folder is on sys.path)
 import envs
 from envs import objects, scene
-from idt_jax import planner
+from idt_jax import numerics, planner
 
 
 def compiled(fn, *shapes):
@@ -71,8 +71,10 @@ def main():
     p.add_argument("--compiled_marker", default="", help="file to create once this world count is compiled")
     p.add_argument("--wait_timeout_s", type=float, default=600.0)
     p.add_argument("--out", default="")
+    p.add_argument("--precision", default=numerics.PRECISION, help="matmul precision of geometry and physics (e.g. tensorfloat32)")
     p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names (the model holds all of them)")
     a = p.parse_args()
+    numerics.PRECISION = a.precision  # read when the env's functions are traced
     object_set = a.object_set if a.object_set in ("exp1", "exp2") else a.object_set.split(",")
     env = envs.make("ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
     pcfg = env.planner_config()
@@ -129,7 +131,7 @@ def main():
         print(json.dumps(row), flush=True)
         if a.out:
             with open(a.out, "w") as f:
-                json.dump(dict(device=device, object_set=a.object_set, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
+                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
     print(f"{steps_per_attempt} physics steps per attempt (incl. the settle after it); {a.width}x{a.height} images")
     print("| worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
     print("|---:|---:|---:|---:|---:|---:|---:|---|---:|")

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# One GPU call: bench_clutter.py at 256 ... 8192 worlds, and at 4096 worlds with a model
-# that holds only 5 objects (how much the parked objects' degrees of freedom cost).
+# One GPU call: bench_clutter.py at 256 ... 8192 worlds; at 4096 worlds with a model that
+# holds only 5 objects (what the parked objects' degrees of freedom cost) and with TF32
+# matmuls (what full float32 costs); then bench_planner.py.
 # Every process compiles at once (16 CPU cores); they time one after another (--wait_for),
 # so no two timings share the card.
 #   bash bench/gpu_clutter_sweep.sh OUT_DIR
@@ -11,14 +12,18 @@ export XLA_PYTHON_CLIENT_PREALLOCATE=false
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
 bench() {  # name, args...  (each touches $out/NAME.compiled once compiled, $out/NAME.done at the end)
   local name=$1; shift
-  timeout "${BENCH_TIMEOUT_S:-570}" python3 bench/bench_clutter.py "$@" --out "$out/$name.json" \
+  timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/bench_clutter.py "$@" --out "$out/$name.json" \
     --compiled_marker "$out/$name.compiled" --wait_timeout_s 560 2>&1 | grep -v -i -E "warp|cuda_timer|constant.fold|slow_operation|this isn't|xla has some|if you'd like|^\s*%|^$|operation took" > "$out/$name.log"
   touch "$out/$name.done"
 }
 # The first job times (and measures C MuJoCo on all cores) only once the others are compiled.
-bench small --worlds 256 1024 --wait_for "$out/w4096.compiled" "$out/w8192.compiled" "$out/five.compiled" &
-bench w4096 --worlds 4096 --wait_for "$out/small.done" &
+bench w256 --worlds 256 --wait_for "$out"/{w1024,w4096,w8192,five,tf32}.compiled &
+bench w1024 --worlds 1024 --wait_for "$out/w256.done" &
+bench w4096 --worlds 4096 --wait_for "$out/w1024.done" &
 bench w8192 --worlds 8192 --wait_for "$out/w4096.done" &
 bench five --worlds 4096 --object_set brown_brick,sprite_can,spoon,banana,clamp --wait_for "$out/w8192.done" &
+bench tf32 --worlds 4096 --precision tensorfloat32 --wait_for "$out/five.done" &
 wait
-for name in small w4096 w8192 five; do echo "== $name"; tail -4 "$out/$name.log"; done
+python3 bench/bench_planner.py 2>&1 | grep -v -i "warp" > "$out/bench_planner.txt"
+tail -16 "$out/bench_planner.txt"
+for name in w256 w1024 w4096 w8192 five tf32; do echo "== $name"; tail -4 "$out/$name.log"; done

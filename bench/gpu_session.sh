@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# One GPU call for a session short of device time: the TF32 check; then, side by side,
+# bench_planner.py (while the others compile: the card is idle then), eval_paper.py
+# (1000 scenes), eval_paper_no_stop.py (NO_STOP_SCENES, default 300) and bench_clutter.py
+# at 4096 worlds, which times only after both evaluations are done (--wait_for).
+# The eval workdirs come back as one tarball (the device returns a capped number of files).
+#   bash bench/gpu_session.sh OUT_DIR
+set -u
+out=${1:?output folder}
+mkdir -p "$out"
+export XLA_PYTHON_CLIENT_PREALLOCATE=false  # several processes on one card, memory on demand
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
+python3 bench/check_precision.py 2>&1 | grep -v -i warp | tee "$out/check_precision.txt"
+run_eval() {  # config name, flags...
+  local name=$1; shift
+  local t0=$SECONDS
+  python3 eval.py --config "configs/$name.py" --config.workdir="$out/$name" "$@" > "$out/$name.log" 2>&1
+  echo "$name rc $? wall $((SECONDS - t0)) s" >> "$out/$name.log"
+  touch "$out/$name.done"
+}
+run_eval eval_paper &
+run_eval eval_paper_no_stop --config.scenes="${NO_STOP_SCENES:-300}" &
+timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds 4096 --out "$out/bench_clutter.json" \
+  --wait_for "$out/eval_paper.done" "$out/eval_paper_no_stop.done" --wait_timeout_s 500 2>&1 \
+  | grep -v -i -E "warp|cuda_timer|constant.fold|slow_operation|this isn't|xla has some|if you'd like|^\s*%|^$|operation took" \
+  > "$out/bench_clutter.log" &
+python3 bench/bench_planner.py 2>&1 | grep -v -i "warp" > "$out/bench_planner.txt"
+wait
+tar czf "$out/evals.tgz" -C "$out" eval_paper eval_paper_no_stop && rm -rf "$out/eval_paper" "$out/eval_paper_no_stop"
+tail -16 "$out/bench_planner.txt"
+for name in eval_paper eval_paper_no_stop; do echo "== $name"; grep -v -i "warp\|it/s\]\|scene/s\]" "$out/$name.log" | tail -6; done
+tail -5 "$out/bench_clutter.log"
