@@ -3,7 +3,7 @@
 # bench_planner.py (while the others compile: the card is idle then), eval_paper.py
 # (1000 scenes), eval_paper_no_stop.py (NO_STOP_SCENES, default 300) and bench_clutter.py
 # at 4096 worlds, which times only after both evaluations are done (--wait_for).
-# The eval workdirs come back as one tarball (the device returns a capped number of files).
+# Each eval workdir comes back as a tarball (the device returns a capped number of files).
 #   bash bench/gpu_session.sh OUT_DIR
 set -u
 out=${1:?output folder}
@@ -16,6 +16,7 @@ run_eval() {  # config name, flags...
   local t0=$SECONDS
   python3 eval.py --config "configs/$name.py" --config.workdir="$out/$name" "$@" > "$out/$name.log" 2>&1
   echo "$name rc $? wall $((SECONDS - t0)) s" >> "$out/$name.log"
+  tar czf "$out/$name.tgz" -C "$out" "$name" && rm -rf "${out:?}/$name"  # one file back, even if the call runs out
   touch "$out/$name.done"
 }
 run_eval eval_paper &
@@ -26,7 +27,6 @@ timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds 4096 -
   > "$out/bench_clutter.log" &
 python3 bench/bench_planner.py 2>&1 | grep -v -i "warp" > "$out/bench_planner.txt"
 wait
-tar czf "$out/evals.tgz" -C "$out" eval_paper eval_paper_no_stop && rm -rf "$out/eval_paper" "$out/eval_paper_no_stop"
 tail -16 "$out/bench_planner.txt"
 for name in eval_paper eval_paper_no_stop; do echo "== $name"; grep -v -i "warp\|it/s\]\|scene/s\]" "$out/$name.log" | tail -6; done
 tail -5 "$out/bench_clutter.log"

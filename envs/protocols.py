@@ -75,8 +75,9 @@ def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempt
     counted = attempted & ~physics_error
     return Attempts(
         counted=counted,
-        slot=jnp.where(counted, slot, 0).astype(jnp.int32),
-        object=jnp.where(counted, obj, -1).astype(jnp.int32),
+        # Kept for physics errors too (not counted, but worth knowing what was attempted).
+        slot=jnp.where(attempted, slot, 0).astype(jnp.int32),
+        object=jnp.where(attempted, obj, -1).astype(jnp.int32),
         success=counted & info.success,
         reason=info.reason,
         grasp_valid=grasp.valid,
