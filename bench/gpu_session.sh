@@ -4,7 +4,7 @@
 # (1000 scenes), eval_paper_no_stop.py (NO_STOP_SCENES, default 300) and bench_clutter.py
 # at 4096 worlds, which times only after both evaluations are done (--wait_for).
 # Each eval workdir comes back as a tarball (the device returns a capped number of files).
-#   bash bench/gpu_session.sh OUT_DIR
+#   [RUN_NO_STOP=0] [RUN_CLUTTER=0] bash bench/gpu_session.sh OUT_DIR
 set -u
 out=${1:?output folder}
 mkdir -p "$out"
@@ -20,8 +20,9 @@ run_eval() {  # config name, flags...
   touch "$out/$name.done"
 }
 run_eval eval_paper &
-run_eval eval_paper_no_stop --config.scenes="${NO_STOP_SCENES:-300}" &
-timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds 4096 --out "$out/bench_clutter.json" \
+[ "${RUN_NO_STOP:-1}" = 1 ] && run_eval eval_paper_no_stop --config.scenes="${NO_STOP_SCENES:-300}" &
+[ "${RUN_NO_STOP:-1}" = 1 ] || touch "$out/eval_paper_no_stop.done"
+[ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds 4096 --out "$out/bench_clutter.json" \
   --wait_for "$out/eval_paper.done" "$out/eval_paper_no_stop.done" --wait_timeout_s 500 2>&1 \
   | grep -v -i -E "warp|cuda_timer|constant.fold|slow_operation|this isn't|xla has some|if you'd like|^\s*%|^$|operation took" \
   > "$out/bench_clutter.log" &
