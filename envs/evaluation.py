@@ -118,9 +118,10 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
     rows = []
     counted = np.asarray(a.counted)
     physics_error = np.asarray(a.physics_error)
+    not_visible = np.asarray(a.not_visible)
     removed = np.asarray(episode.removed)
     for s in range(counted.shape[0]):
-        for t in np.flatnonzero(counted[s] | physics_error[s]):
+        for t in np.flatnonzero(counted[s] | physics_error[s] | not_visible[s]):
             rows.append(
                 dict(
                     setting=setting_index,
@@ -132,7 +133,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     object=names[int(a.object[s, t])] if a.object[s, t] >= 0 else None,
                     slot=int(a.slot[s, t]),
                     success=bool(a.success[s, t]),
-                    reason=clutter.ENV_REASONS[int(a.reason[s, t])],
+                    reason="not_visible" if not_visible[s, t] else clutter.ENV_REASONS[int(a.reason[s, t])],
                     planner_reason=planner.REASONS[int(a.grasp_reason[s, t])],
                     blocked_by=clutter.BLOCKED_BY[int(a.blocked_by[s, t])],
                     counted=bool(counted[s, t]),

@@ -7,7 +7,9 @@ of static length, and a ``counted`` flag that says which entries are real attemp
 - ``paper``: the scene's objects are attempted once each, in a random order; the policy
   sees a segmentation that holds only the object to attempt (depth shows everything);
   a success removes the object. An object that already left the table (knocked off by an
-  earlier attempt) is not attempted (``counted = False``).
+  earlier attempt) is not attempted (``counted = False``); nor is one still on the table
+  that no pixel shows (buried under a neighbour that an earlier attempt tipped over):
+  no method could be judged on it (``not_visible``, totalled in the summary).
 - ``clear``: VGN-style clutter removal. The policy sees the whole segmentation and picks
   the object; attempts go on until the table is empty, the policy finds no valid grasp,
   or two attempts in a row fail (at most ``2 * num_objects + 1`` attempts). An attempt
@@ -54,6 +56,7 @@ class Attempts:
     physics_error: jax.Array  # bool: MJX returned NaN; the attempt was undone, not counted
     blocked_by: jax.Array  # int32 index into clutter.BLOCKED_BY
     tcp: jax.Array  # (3,) world TCP position commanded for the grasp, metres
+    not_visible: jax.Array  # bool: the target was on the table but hidden (not attempted)
 
 
 @struct.dataclass
@@ -70,14 +73,15 @@ def _choose(policies, method_index, depth, seg, key):
     return jax.lax.switch(method_index, policies, depth, seg, key)
 
 
-def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempts:
+def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=False) -> Attempts:
     physics_error = attempted & (info.reason == clutter.PHYSICS_ERROR)
     counted = attempted & ~physics_error
+    named = attempted | not_visible
     return Attempts(
         counted=counted,
         # Kept for physics errors too (not counted, but worth knowing what was attempted).
-        slot=jnp.where(attempted, slot, 0).astype(jnp.int32),
-        object=jnp.where(attempted, obj, -1).astype(jnp.int32),
+        slot=jnp.where(named, slot, 0).astype(jnp.int32),
+        object=jnp.where(named, obj, -1).astype(jnp.int32),
         success=counted & info.success,
         reason=info.reason,
         grasp_valid=grasp.valid,
@@ -91,6 +95,7 @@ def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp) -> Attempt
         physics_error=physics_error,
         blocked_by=info.blocked_by,
         tcp=_tcp(env, grasp),
+        not_visible=jnp.asarray(not_visible),
     )
 
 
@@ -125,10 +130,12 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         k_obs, k_policy = jax.random.split(k)
         present = state.present[target - 1]
         depth, seg = env.observe(state, k_obs)
+        visible = jnp.any(seg == target)
+        attempted = present & visible
         grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
         new_state, info = env.execute_grasp(state, grasp, target_slot=target)
-        record = _record(env, present, target, state.slot_object[target - 1], info, grasp)
-        return _keep(present, new_state, state), record
+        record = _record(env, attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
+        return _keep(attempted, new_state, state), record
 
     state, attempts = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
     return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))

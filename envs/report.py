@@ -67,6 +67,7 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
                     blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
             entry["blocked_by"] = dict(sorted(blocked_by.items()))
             entry["physics_errors"] = sum(r["reason"] == "physics_error" for r in rs if r["placement_ok"])
+            entry["not_visible"] = sum(r["reason"] == "not_visible" for r in rs if r["placement_ok"])
             scenes = {r["scene"]: r for r in rs}
             entry["scenes"] = len(scenes)
             entry["scenes_placement_failed"] = sum(not r["placement_ok"] for r in scenes.values())

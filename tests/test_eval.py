@@ -101,8 +101,12 @@ def test_paper_protocol_summary_and_trials(paper_run):
     # GPU evaluation's attempts; the env undoes those and reports physics_error, so a
     # different CPU's float rounding could produce one: allowed, but never a NaN in a row.
     assert e["physics_errors"] <= 1
+    # A target on the table that no pixel shows is not attempted, only totalled.
+    hidden = [r for r in rows if r["reason"] == "not_visible"]
+    assert e["not_visible"] == len(hidden) and not any(r["counted"] for r in hidden)
     for r in rows:
         assert all(np.isfinite(v) for v in r["grasp"].values())
+        assert len(r["tcp_xyz"]) == 3 and all(np.isfinite(r["tcp_xyz"]))
     assert {r["object"] for r in rows} <= set(evaluation.objects.OBJECT_SETS["exp1"])
     md = open(os.path.join(c.workdir, "summary.md")).read()
     assert "| **total** |" in md and "paper (real UR5, 100 trials) | 69" in md
