@@ -44,9 +44,9 @@ from flax import struct
 
 from idt_jax import camera as camera_lib
 from idt_jax import datagen, gpem
-from idt_jax.numerics import full_precision
 from idt_jax import tiles as tiles_lib
 from idt_jax.camera import Intrinsics
+from idt_jax.numerics import full_precision
 
 METHODS = ("idt", "maf", "pca")
 REASONS = (
