@@ -28,8 +28,12 @@ def main():
     p.add_argument("--methods", nargs="+", default=["idt", "maf", "pca"])
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
+    p.add_argument("--grasp_depth_offset_m", type=float, default=0.0, help="finger tips this much lower than planned")
     a = p.parse_args()
-    env = envs.make("ur5_clutter", object_set=[a.object], num_objects=1, image_width=a.width, image_height=a.height)
+    env = envs.make(
+        "ur5_clutter", object_set=[a.object], num_objects=1, image_width=a.width, image_height=a.height,
+        grasp_depth_offset_m=a.grasp_depth_offset_m,
+    )
     context = policies.PolicyContext(env.planner_config(), 1)
     chosen = tuple(policies.make(m, context) for m in a.methods)
     episode = jax.jit(lambda key, m: protocols.paper_episode(env, chosen, m, key))
