@@ -274,6 +274,8 @@ def _subsample(image, f):
 
 def _small_config(config: PlannerConfig, f: int) -> PlannerConfig:
     """``config`` for the subsampled image: small pixel i is full pixel f * i + f // 2."""
+    if f == 1:
+        return config
     k, o = config.intrinsics, f // 2
     small = k.replace(fx=k.fx / f, fy=k.fy / f, cx=(k.cx - o) / f, cy=(k.cy - o) / f, width=k.width // f, height=k.height // f)
     return config.for_camera(small)
@@ -298,8 +300,6 @@ def estimate_background(depth, config=PlannerConfig()):
 
 @functools.partial(jax.jit, static_argnames=("method", "config", "downsample"))
 def _plan_jit(depth, mask, params, background, method, config, downsample):
-    if downsample == 1:
-        return _plan(depth, mask, params, background, method, config)
     small = _small_config(config, downsample)
     grasp = _plan(_subsample(depth, downsample), _subsample(mask, downsample), params, background, method, small)
     return _to_full_pixels(grasp, downsample)
@@ -309,8 +309,6 @@ def _plan_jit(depth, mask, params, background, method, config, downsample):
 def _plan_scene_jit(depth, segmentation, params, method, config, max_objects, downsample):
     background = estimate_background(depth, config)
     ids = jnp.arange(1, max_objects + 1)
-    if downsample == 1:
-        return jax.vmap(lambda i: _plan(depth, segmentation == i, params, background, method, config))(ids)
     small = _small_config(config, downsample)
     small_depth, small_seg = _subsample(depth, downsample), _subsample(segmentation, downsample)
     plan = lambda i: _to_full_pixels(_plan(small_depth, small_seg == i, params, background, method, small), downsample)
