@@ -16,7 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import grasp_execution as ge
-from envs import scene
 from idt_jax import numerics
 
 
@@ -24,13 +23,9 @@ def unreachable_fraction(precision: str, n: int = 100_000, seed: int = 0) -> flo
     rng = np.random.default_rng(seed)
     x, y = rng.uniform(-0.2, 0.2, n), rng.uniform(-0.15, 0.15, n)
     z, yaw = rng.uniform(0.0, 0.12, n), rng.uniform(-np.pi, np.pi, n)
-    q_ref = jnp.asarray(scene.Q_NOMINAL, jnp.float32)
 
     def reachable(x, y, z, yaw):
-        q_pre, ok_pre = ge.topdown_ik(x, y, z + 0.12, yaw, q_ref)
-        _, ok_grasp = ge.topdown_ik(x, y, z, yaw, q_pre)
-        _, ok_lift = ge.topdown_ik(x, y, z + 0.18, yaw, q_pre)
-        return ok_pre & ok_grasp & ok_lift
+        return ge.waypoints_ik(x, y, z, yaw)[1]
 
     old = numerics.PRECISION
     numerics.PRECISION = precision  # read when the decorated functions are traced

@@ -118,6 +118,16 @@ def topdown_ik(x, y, z, yaw, q_reference):
     return jnp.where(cost_a <= cost_b, qa, qb), oka | okb
 
 
+def waypoints_ik(x, y, z, yaw, schedule: GraspSchedule = GraspSchedule()):
+    """IK of an attempt's three waypoints (pre-grasp, grasp, lift) from the nominal posture
+    -> (pre-grasp joint angles (6,), whether all three are reachable)."""
+    q_ref = jnp.asarray(scene.Q_NOMINAL, jnp.result_type(x, jnp.float32))
+    q_pre, ok_pre = topdown_ik(x, y, z + schedule.approach_height_m, yaw, q_ref)
+    _, ok_grasp = topdown_ik(x, y, z, yaw, q_pre)
+    _, ok_lift = topdown_ik(x, y, z + schedule.lift_height_m, yaw, q_pre)
+    return q_pre, ok_pre & ok_grasp & ok_lift
+
+
 @full_precision
 def tcp_pose(q):
     """World TCP position (3,) and closing-direction yaw for arm angles q (6,)."""
@@ -200,11 +210,7 @@ def make_grasp_executor(
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
         z_pre = z + schedule.approach_height_m
         z_lift = z + schedule.lift_height_m
-        q_ref = jnp.asarray(scene.Q_NOMINAL, d.qpos.dtype)
-        q_pre, ok_pre = topdown_ik(x, y, z_pre, yaw, q_ref)
-        _, ok_grasp = topdown_ik(x, y, z, yaw, q_pre)
-        _, ok_lift = topdown_ik(x, y, z_lift, yaw, q_pre)
-        reachable = ok_pre & ok_grasp & ok_lift
+        q_pre, reachable = waypoints_ik(x, y, z, yaw, schedule)
         body = object_body[target]
         target_z0 = d.qpos[object_qpos[target] + 2]
         d_start = scene.forward(mx, place_arm(d, handles, q_pre, half_open))
