@@ -85,6 +85,7 @@ class StepInfo:
     lift_m: jax.Array
     sim_time_s: jax.Array
     blocked_by: jax.Array  # index into BLOCKED_BY (0 = none: not blocked, or did not reach depth)
+    tcp: jax.Array  # (3,) world TCP position commanded for the grasp, metres
 
 
 class ClutterEnv:
@@ -392,6 +393,7 @@ class ClutterEnv:
             lift_m=jnp.where(attempted, info.lift_m, 0.0),
             sim_time_s=jnp.where(attempted, info.sim_time_s, 0.0),
             blocked_by=blocked_by,
+            tcp=jnp.stack([command.x, command.y, command.z]),
         )
         return new_state, step_info
 

@@ -73,7 +73,7 @@ def _choose(policies, method_index, depth, seg, key):
     return jax.lax.switch(method_index, policies, depth, seg, key)
 
 
-def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=False) -> Attempts:
+def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=False) -> Attempts:
     physics_error = attempted & (info.reason == clutter.PHYSICS_ERROR)
     counted = attempted & ~physics_error
     named = attempted | not_visible
@@ -94,14 +94,9 @@ def _record(env, attempted, slot, obj, info: clutter.StepInfo, grasp, not_visibl
         branch=grasp.branch,
         physics_error=physics_error,
         blocked_by=info.blocked_by,
-        tcp=_tcp(env, grasp),
+        tcp=info.tcp,
         not_visible=jnp.asarray(not_visible),
     )
-
-
-def _tcp(env, grasp):
-    command = env.grasp_command(grasp)
-    return jnp.stack([command.x, command.y, command.z])
 
 
 def _keep(flag, new, old):
@@ -134,7 +129,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         attempted = present & visible
         grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
         new_state, info = env.execute_grasp(state, grasp, target_slot=target)
-        record = _record(env, attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
+        record = _record(attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
         return _keep(attempted, new_state, state), record
 
     state, attempts = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
@@ -155,7 +150,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         grasp = _choose(policies, method_index, depth, seg, k_policy)
         attempted = ~done & grasp.valid
         new_state, info = env.execute_grasp(state, grasp)
-        record = _record(env, attempted, info.target_slot, info.target_object, info, grasp)
+        record = _record(attempted, info.target_slot, info.target_object, info, grasp)
         counted = record.counted
         state = _keep(counted, new_state, state)
         # A physics error counts as a failure for the stopping rule (else it could repeat).
