@@ -75,7 +75,7 @@ def main():
     p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names (the model holds all of them)")
     a = p.parse_args()
     numerics.PRECISION = a.precision  # read when the env's functions are traced
-    object_set = a.object_set if a.object_set in ("exp1", "exp2") else a.object_set.split(",")
+    object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
     env = envs.make("ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
     pcfg = env.planner_config()
     params = planner.default_params("idt")
