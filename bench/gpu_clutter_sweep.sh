@@ -6,6 +6,7 @@
 # so no two timings share the card.
 #   bash bench/gpu_clutter_sweep.sh OUT_DIR
 set -u
+. "$(dirname "$0")/gpu_lib.sh"
 out=${1:?output folder}
 mkdir -p "$out"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
@@ -13,7 +14,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.t
 bench() {  # name, args...  (each touches $out/NAME.compiled once compiled, $out/NAME.done at the end)
   local name=$1; shift
   timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/bench_clutter.py "$@" --out "$out/$name.json" \
-    --compiled_marker "$out/$name.compiled" --wait_timeout_s 560 2>&1 | grep -v -i -E "warp|cuda_timer|constant.fold|slow_operation|this isn't|xla has some|if you'd like|^\s*%|^$|operation took" > "$out/$name.log"
+    --compiled_marker "$out/$name.compiled" --wait_timeout_s 560 2>&1 | quiet_xla > "$out/$name.log"
   touch "$out/$name.done"
 }
 # The first job times (and measures C MuJoCo on all cores) only once the others are compiled.
@@ -24,6 +25,6 @@ bench w8192 --worlds 8192 --wait_for "$out/w4096.done" &
 bench five --worlds 4096 --object_set brown_brick,sprite_can,spoon,banana,clamp --wait_for "$out/w8192.done" &
 bench tf32 --worlds 4096 --precision tensorfloat32 --wait_for "$out/five.done" &
 wait
-python3 bench/bench_planner.py 2>&1 | grep -v -i "warp" > "$out/bench_planner.txt"
+python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/bench_planner.txt"
 tail -16 "$out/bench_planner.txt"
 for name in w256 w1024 w4096 w8192 five tf32; do echo "== $name"; tail -4 "$out/$name.log"; done

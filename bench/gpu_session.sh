@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
-# One GPU call for a session short of device time: the TF32 check; then, side by side,
-# bench_planner.py (while the others compile: the card is idle then), eval_paper.py
-# (1000 scenes), eval_paper_no_stop.py (NO_STOP_SCENES, default 300) and bench_clutter.py
-# at 4096 worlds, which times only after both evaluations are done (--wait_for).
-# Each eval workdir comes back as a tarball (the device returns a capped number of files).
-#   [RUN_NO_STOP=0] [RUN_CLUTTER=0] bash bench/gpu_session.sh OUT_DIR
+# One GPU call for the evaluations: the TF32 check; then, side by side, bench_planner.py
+# (while the others compile: the card is idle then), eval_paper.py (1000 scenes),
+# eval_paper_no_stop.py (NO_STOP_SCENES, default 300), eval_clear.py if RUN_CLEAR=1
+# (CLEAR_SCENES, default 200) and bench_clutter.py at 4096 worlds, which times only after
+# the evaluations are done (--wait_for). The evaluations' GPU phases share the card, so their
+# wall times are upper bounds. Each eval workdir comes back as a tarball (the device returns
+# a capped number of files).
+#   [RUN_NO_STOP=0] [RUN_CLEAR=1] [RUN_CLUTTER=0] bash bench/gpu_session.sh OUT_DIR
 set -u
+. "$(dirname "$0")/gpu_lib.sh"
 out=${1:?output folder}
 mkdir -p "$out"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false  # several processes on one card, memory on demand
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
-python3 bench/check_precision.py 2>&1 | grep -v -i warp | tee "$out/check_precision.txt"
+python3 bench/check_precision.py 2>&1 | quiet_xla | tee "$out/check_precision.txt"
 run_eval() {  # config name, flags...
   local name=$1; shift
   local t0=$SECONDS
@@ -22,12 +25,13 @@ run_eval() {  # config name, flags...
 run_eval eval_paper &
 [ "${RUN_NO_STOP:-1}" = 1 ] && run_eval eval_paper_no_stop --config.scenes="${NO_STOP_SCENES:-300}" &
 [ "${RUN_NO_STOP:-1}" = 1 ] || touch "$out/eval_paper_no_stop.done"
+[ "${RUN_CLEAR:-0}" = 1 ] && run_eval eval_clear --config.scenes="${CLEAR_SCENES:-200}" &
+[ "${RUN_CLEAR:-0}" = 1 ] || touch "$out/eval_clear.done"
 [ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds 4096 --out "$out/bench_clutter.json" \
-  --wait_for "$out/eval_paper.done" "$out/eval_paper_no_stop.done" --wait_timeout_s 500 2>&1 \
-  | grep -v -i -E "warp|cuda_timer|constant.fold|slow_operation|this isn't|xla has some|if you'd like|^\s*%|^$|operation took" \
-  > "$out/bench_clutter.log" &
-python3 bench/bench_planner.py 2>&1 | grep -v -i "warp" > "$out/bench_planner.txt"
+  --wait_for "$out"/{eval_paper,eval_paper_no_stop,eval_clear}.done --wait_timeout_s 500 2>&1 \
+  | quiet_xla > "$out/bench_clutter.log" &
+python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/bench_planner.txt"
 wait
 tail -16 "$out/bench_planner.txt"
-for name in eval_paper eval_paper_no_stop; do echo "== $name"; grep -v -i "warp\|it/s\]\|scene/s\]" "$out/$name.log" | tail -6; done
-tail -5 "$out/bench_clutter.log"
+for name in eval_paper eval_paper_no_stop eval_clear; do [ -f "$out/$name.log" ] || continue; echo "== $name"; grep -v -i "warp\|it/s\]\|scene/s\]" "$out/$name.log" | tail -6; done
+[ -f "$out/bench_clutter.log" ] && tail -5 "$out/bench_clutter.log"
