@@ -55,10 +55,12 @@ def wait_for(paths, timeout_s):
     return time.perf_counter() - t
 
 
-def c_mujoco_steps_per_s(env, qpos, ctrl, n_steps=5000):
+def c_mujoco_steps_per_s(env, data, n_steps=5000):
+    """C MuJoCo steps/s from world 0 of the batched mjx.Data ``data``."""
     specs = [objects.OBJECTS[o] for o in env.object_names]
     xml = scene.scene_xml(specs, scene.PhysicsOptions(**env.config.physics.to_dict()))
-    return c_mujoco.steps_per_s(xml, qpos, ctrl, n_steps)
+    first = [np.asarray(x[0]) for x in (data.qpos, data.ctrl, data.xfrc_applied)]
+    return c_mujoco.steps_per_s(xml, *first[:2], n_steps, xfrc=first[2])
 
 
 def main():
@@ -106,7 +108,7 @@ def main():
         waited = wait_for(a.wait_for, a.wait_timeout_s)
         t_reset, states = timed(reset, keys, repeats=1)
         if c_rate is None:
-            c_rate, cores = c_mujoco_steps_per_s(env, np.asarray(states.data.qpos[0]), np.asarray(states.data.ctrl[0]))
+            c_rate, cores = c_mujoco_steps_per_s(env, states.data)
             print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores", flush=True)
         t_obs, (depth, seg) = timed(observe, states)
         t_plan, grasps = timed(plan, depth, seg)

@@ -114,7 +114,9 @@ class ClutterEnv:
         self._disc_ok = jnp.asarray(np.stack([np.arange(m) < len(x) for x in discs]))
         self._geom_body = jnp.asarray(self.handles.geom_body)
         self._object_body = jnp.asarray(self.handles.object_body)
-        self._d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
+        self._weights = jnp.asarray(scene.object_weights(self.model, self.handles))
+        d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
+        self._d0 = scene.hold_parked(d0, self.handles, self._weights, np.ones(len(self.object_names), bool))
         self._rays = self._camera_rays()
 
     # ------------------------------------------------------------------ config checks
@@ -259,7 +261,9 @@ class ClutterEnv:
         qpos = d0.qpos
         for i in range(int(self.config.num_objects)):
             qpos = self._object_qpos(qpos, slot_object[i], poses[i, 0], poses[i, 1], 0.0005, poses[i, 2])
-        d = self._settle(d0.replace(qpos=qpos), self.config.settle_s)
+        parked = ~jnp.any(jnp.arange(len(self.object_names))[:, None] == slot_object[None, :], axis=1)
+        d0 = scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights, parked)
+        d = self._settle(d0, self.config.settle_s)
         state = State(
             data=d,
             slot_object=slot_object,
@@ -355,10 +359,12 @@ class ClutterEnv:
         # The attempt is over: the arm goes home open; a grasped target leaves the scene.
         d = ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2)
         park = jnp.asarray([scene.parking_position(i) for i in range(len(self.object_names))], jnp.float32)
-        parked = self._object_qpos(d.qpos, target_obj, park[target_obj, 0], park[target_obj, 1], 0.001, jnp.float32(0.0))
+        parked = self._object_qpos(d.qpos, target_obj, park[target_obj, 0], park[target_obj, 1], park[target_obj, 2], jnp.float32(0.0))
         dof = jnp.asarray(self.handles.object_dof)[target_obj]
         parked_vel = jax.lax.dynamic_update_slice(d.qvel, jnp.zeros(6, d.qvel.dtype), (dof,))
         d = d.replace(qpos=jnp.where(success, parked, d.qpos), qvel=jnp.where(success, parked_vel, d.qvel))
+        held = (d.xfrc_applied[self._object_body, 2] > 0) | (success & (jnp.arange(len(self.object_names)) == target_obj))
+        d = scene.hold_parked(d, self.handles, self._weights, held)
         d = jax.tree_util.tree_map(
             lambda a, b: jnp.where(attempted, a, b), self._settle(d, self.config.after_attempt_settle_s), d
         )

@@ -14,6 +14,8 @@ centres what it holds. Primitive geoms only: two box pads and a box palm.
 
 from __future__ import annotations
 
+from envs import objects  # the collision bits
+
 STROKE_M = 0.085
 PAD_WIDTH_M = 0.022  # across the closing direction
 PAD_THICKNESS_M = 0.009  # along the closing direction
@@ -40,7 +42,7 @@ def gripper_mjcf(indent: str = "") -> str:
     # Stiffer contacts than MuJoCo's default (time constant 8 ms = 2 steps, the stiffest
     # that stays stable) so a 35 N squeeze sinks the pads ~1 mm, not ~2.5.
     common = (
-        f'contype="1" conaffinity="1" group="{GEOM_GROUP}" condim="3" friction="{PAD_FRICTION} 0.005 0.0001" '
+        f'contype="{objects.CONTACT_BITS_ALL}" conaffinity="{objects.CONTACT_BITS_ALL}" group="{GEOM_GROUP}" condim="3" friction="{PAD_FRICTION} 0.005 0.0001" '
         'solref="0.008 1" solimp="0.95 0.99 0.001"'
     )
     finger_joint = 'type="slide" range="0 {r}" damping="20" armature="0.05" limited="true"'.format(r=STROKE_M / 2)

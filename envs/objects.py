@@ -20,6 +20,13 @@ import math
 
 import numpy as np
 
+# Collision bits (MuJoCo collides two geoms when contype of one & conaffinity of the other
+# is non-zero): the table has TABLE_CONTACT_BIT only, so geoms without it skip the table.
+CONTACT_BIT_OBJECTS = 1
+TABLE_CONTACT_BIT = 2
+CONTACT_BITS_ALL = CONTACT_BIT_OBJECTS | TABLE_CONTACT_BIT  # objects' geoms, pads, palm
+CONTACT_BITS_NOT_TABLE = CONTACT_BIT_OBJECTS
+
 
 @dataclasses.dataclass(frozen=True)
 class Geom:
@@ -33,6 +40,10 @@ class Geom:
     size: tuple
     pos: tuple
     yaw_deg: float = 0.0
+    # False: the geom never collides with the table (it still meets objects and the
+    # gripper). For geoms whose every table contact another geom of the object already
+    # makes: fewer contacts, same physics (see _can).
+    table_contact: bool = True
 
     @property
     def volume(self) -> float:
@@ -114,8 +125,8 @@ class ObjectSpec:
         return float((np.max(d[:, 0] + d[:, 2]) - np.min(d[:, 0] - d[:, 2])) * (np.max(d[:, 1] + d[:, 2]) - np.min(d[:, 1] - d[:, 2])))
 
 
-def _box(hx, hy, hz, x=0.0, y=0.0, yaw=0.0):
-    return Geom("box", (hx, hy, hz), (x, y, hz), yaw)
+def _box(hx, hy, hz, x=0.0, y=0.0, yaw=0.0, table_contact=True):
+    return Geom("box", (hx, hy, hz), (x, y, hz), yaw, table_contact)
 
 
 def _octagon_half_width(radius):
@@ -135,9 +146,13 @@ def _can(radius, height):
     # axis; a point at angle t <= 22.5 deg from that axis, inside the octagon, has
     # |y'| <= a tan t). (Two squares turned 45 degrees would make an 8-pointed star, not an
     # octagon.) a = 0.974 r keeps the area equal to the disc's: 8 tan(22.5) a^2 = pi r^2.
+    # Only the 0 and 90 degree boxes touch the table: the octagon's eight vertices,
+    # (+-a, +-b) and (+-b, +-a), are their corners, so the can rests on the same points
+    # standing or lying on any face, with 8 box-table contacts instead of 16 (MJX keeps a
+    # fixed number of contacts per world; see scene.py).
     a = _octagon_half_width(radius)
     b = a * math.tan(math.pi / 8)
-    return tuple(_box(a, b, height / 2, yaw=yaw) for yaw in (0.0, 45.0, 90.0, 135.0))
+    return tuple(_box(a, b, height / 2, yaw=yaw, table_contact=yaw in (0.0, 90.0)) for yaw in (0.0, 45.0, 90.0, 135.0))
 
 
 def _sphere(r, x=0.0, y=0.0, z=None):
@@ -240,9 +255,11 @@ def object_mjcf(spec: ObjectSpec, body_name: str, pos, friction=0.6, geom_group=
         quat = " ".join(f"{v:.9f}" for v in g.quat())
         size = " ".join(str(v) for v in g.size)
         mass = spec.mass_kg * g.volume / total
+        bits = CONTACT_BITS_ALL if g.table_contact else CONTACT_BITS_NOT_TABLE
         lines.append(
             f'  <geom name="{body_name}_g{i}" type="{g.kind}" size="{size}" pos="{g.pos[0]} {g.pos[1]} {g.pos[2]}" '
-            f'quat="{quat}" mass="{mass:.6f}" friction="{friction} 0.005 0.0001" group="{geom_group}" rgba="{rgba}"/>'
+            f'quat="{quat}" mass="{mass:.6f}" friction="{friction} 0.005 0.0001" group="{geom_group}" rgba="{rgba}" '
+            f'contype="{bits}" conaffinity="{bits}"/>'
         )
     lines.append("</body>")
     return "\n".join(lines)

@@ -3,8 +3,12 @@
 World frame: z up, origin on the workbench top at the centre of the workspace (the table
 is the plane z = 0). The UR5's base stands on the table at ``ROBOT_BASE`` with the same
 orientation as the world. Objects that are not in the current scene wait at parking spots
-far outside the workspace and the camera's view (their collisions are culled by MJX's
-``max_geom_pairs`` nearest-pair selection, so they cost little).
+far outside the workspace and the camera's view, floating 1 m above the table: an upward
+force equal to their weight (``Data.xfrc_applied``, see :func:`hold_parked`) keeps them
+there, touching nothing. Why not let them rest on the table: every resting object makes
+contacts (a can 16), and MJX keeps only the ``max_contact_points`` deepest of all candidate
+contacts in a world; 9 parked objects took 30-40 of the 48 slots, and the objects in the
+scene lost their table and neighbour contacts (they sank and jittered).
 
 Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 - 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
@@ -29,8 +33,9 @@ from mujoco import mjx
 from envs import gripper, objects, ur5
 
 ROBOT_BASE = (-0.45, 0.0, 0.0)
-PARKING_ORIGIN = (3.0, 3.0)  # object i parks at (3 + 0.5 i, 3) on the (infinite) table plane
+PARKING_ORIGIN = (3.0, 3.0)  # object i parks at (3 + 0.5 i, 3, PARKING_HEIGHT_M)
 PARKING_STEP_M = 0.5
+PARKING_HEIGHT_M = 1.0
 TABLE_GEOM_GROUP = 0
 OBJECT_GEOM_GROUP = 1
 # The arm's nominal posture (shoulder on the base's +y side, elbow up, wrist down), used to
@@ -59,7 +64,25 @@ def forward(mx, d):
 
 
 def parking_position(i: int) -> tuple:
-    return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], 0.0)
+    return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], PARKING_HEIGHT_M)
+
+
+def object_weights(model: mujoco.MjModel, handles: "SceneHandles") -> np.ndarray:
+    """(n_objects,) each object's weight in newtons (mass x |gravity|)."""
+    g = float(np.linalg.norm(model.opt.gravity))
+    return np.asarray([model.body_subtreemass[b] * g for b in handles.object_body], np.float32)
+
+
+def hold_parked(d, handles: "SceneHandles", weights, held):
+    """Sets the upward force on each object's body: its weight where ``held`` (parked:
+    weightless, it stays where it was put), zero otherwise (gravity acts).
+
+    d: mjx.Data (or anything with an ``xfrc_applied`` (nbody, 6) array); weights: (n_objects,)
+    newtons from :func:`object_weights`; held: (n_objects,) bool. xfrc_applied acts at the
+    body's centre of mass, so the force cancels gravity exactly and adds no torque."""
+    bodies = jnp.asarray(handles.object_body)
+    lift = jnp.where(jnp.asarray(held), jnp.asarray(weights), 0.0).astype(d.xfrc_applied.dtype)
+    return d.replace(xfrc_applied=d.xfrc_applied.at[bodies, 2].set(lift))
 
 
 def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions()) -> str:
@@ -83,7 +106,8 @@ def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions()) -> str:
   </asset>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1" directional="true"/>
-    <geom name="table" type="plane" size="0 0 0.05" material="table" group="{TABLE_GEOM_GROUP}" friction="0.5 0.005 0.0001"/>
+    <geom name="table" type="plane" size="0 0 0.05" material="table" group="{TABLE_GEOM_GROUP}" friction="0.5 0.005 0.0001"
+          contype="{objects.TABLE_CONTACT_BIT}" conaffinity="{objects.TABLE_CONTACT_BIT}"/>
 {ur5.arm_mjcf(ROBOT_BASE, gripper.gripper_mjcf())}
 {bodies}
   </worldbody>
