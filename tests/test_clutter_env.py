@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter
+from envs import clutter, scene
 from idt_jax import planner
 
 
@@ -108,6 +108,31 @@ def cycle_results():
     return env, [cycle(jax.random.PRNGKey(k)) for k in range(3)]
 
 
+def test_parked_objects_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, scenes):
+    """MJX keeps only the deepest max_contact_points contacts of a world: parked objects must
+    not compete for them (they float, held by xfrc_applied), and every contact C MuJoCo
+    finds in the settled scene must be among those MJX kept."""
+    env, m = dense_env, dense_env.model
+    for name in ("a", "b", "exp1"):
+        state = scenes[name]
+        in_scene = {int(env.handles.object_body[o]) for o in np.asarray(state.slot_object)}
+        parked = [o for o in range(len(env.object_names)) if int(env.handles.object_body[o]) not in in_scene]
+        qpos = np.asarray(state.data.qpos)
+        for o in parked:  # still where they were put, after the 0.4 s settle
+            np.testing.assert_allclose(qpos[env.handles.object_qpos[o] + 2], scene.PARKING_HEIGHT_M, atol=1e-4)
+        contact = state.data._impl.contact
+        dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
+        kept = {(int(a), int(b)) for a, b, dd in zip(g1, g2, dist) if dd < 1e-3}  # touching or about to
+        bodies = {int(m.geom_bodyid[g]) for pair in kept for g in pair}
+        assert not bodies & {int(env.handles.object_body[o]) for o in parked}
+        d = mujoco.MjData(m)
+        d.qpos[:] = qpos
+        mujoco.mj_forward(m, d)
+        reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
+        assert reference, "a settled scene rests on the table"
+        assert reference <= {tuple(sorted(p)) for p in kept}, reference - {tuple(sorted(p)) for p in kept}
+
+
 def test_full_cycle_success_removes_the_object(cycle_results):
     env, results = cycle_results
     successes = 0
@@ -120,6 +145,10 @@ def test_full_cycle_success_removes_the_object(cycle_results):
             successes += 1
             assert clutter.ENV_REASONS[int(info.reason)] == "ok" and float(info.lift_m) > 0.1
             assert int(seen_after) == 0 and not bool(after.present[0])  # gone from the next image
+            # Parked: floating at its parking spot after the 0.2 s settle, not falling.
+            obj = int(state.slot_object[0])
+            z = float(after.data.qpos[env.handles.object_qpos[obj] + 2])
+            assert abs(z - scene.PARKING_HEIGHT_M) < 1e-3, z
         else:
             assert clutter.ENV_REASONS[int(info.reason)] != "ok"
             assert int(seen_after) > 0 and bool(after.present[0])
