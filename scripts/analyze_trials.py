@@ -11,6 +11,7 @@ and success per planner branch, and the mean commanded TCP height; and where
 from __future__ import annotations
 
 import argparse
+import gzip
 import collections
 import json
 
@@ -26,7 +27,9 @@ def main():
     p.add_argument("trials")
     p.add_argument("--objects", nargs="*", default=["clamp", "yellow_duckie", "spoon", "banana", "dumbbell"])
     a = p.parse_args()
-    rows = [json.loads(line) for line in open(a.trials)]
+    opener = gzip.open if a.trials.endswith(".gz") else open  # bench/results keeps them gzipped
+    with opener(a.trials, "rt") as f:
+        rows = [json.loads(line) for line in f]
     groups = collections.defaultdict(list)
     for r in rows:
         groups[(r["setting"], r["experiment"], r["method"])].append(r)

@@ -1,0 +1,73 @@
+"""What would a 5-slot model save? CPU, one world, ms per mjx.step of the same 5-object scene in
+
+  A. the exp2 model (14 objects, the 9 not in the scene parked: nv 92),
+  B. a model of only the scene's 5 objects (nv 38),
+  C. a 5-slot template model: each slot carries every geom type any object needs (5 boxes,
+     2 spheres, 3 capsules), the ones its object does not use parked 10 m above it (nv 38).
+
+C is what an env with per-world object shapes (batched model fields) would simulate.
+Measured 2026-12-13 on the 2-core dev machine: A 1.50, B 0.83, C 1.87 ms: C does not pay.
+
+    python bench/slot_model_cost.py
+"""
+
+import dataclasses
+import time
+
+import jax
+from mujoco import mjx
+
+import envs
+from envs import objects
+
+SCENE = ["brown_brick", "sprite_can", "spoon", "banana", "clamp"]
+TEMPLATE = {"box": 5, "sphere": 2, "capsule": 3}
+SPARE_SIZE = {"box": (0.01, 0.01, 0.01), "sphere": (0.01,), "capsule": (0.01, 0.01)}
+
+
+def slotted(name):
+    """``name``'s ObjectSpec padded to the slot template with spare geoms far above it."""
+    spec = objects.OBJECTS[name]
+    spare = []
+    for kind, n in TEMPLATE.items():
+        for _ in range(n - sum(g.kind == kind for g in spec.geoms)):
+            spare.append(objects.Geom(kind, SPARE_SIZE[kind], (0.0, 0.0, 10.0 + 0.1 * len(spare))))
+    footprint = tuple(map(tuple, spec.footprint_discs()))
+    return dataclasses.replace(spec, name="slot_" + name, geoms=spec.geoms + tuple(spare), footprint=footprint)
+
+
+def ms_per_step(object_set, scene, steps=200):
+    env = envs.make("ur5_clutter", object_set=object_set, num_objects=5, image_width=32, image_height=24)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(3), env.object_mask(scene))
+
+    @jax.jit
+    def run(d):
+        d = jax.lax.optimization_barrier(d)  # not a compile-time constant (see envs/README.md)
+        return jax.lax.fori_loop(0, steps, lambda _, dd: mjx.step(env.mx, dd), d)
+
+    jax.block_until_ready(run(state.data))
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        jax.block_until_ready(run(state.data))
+        best = min(best, time.perf_counter() - t)
+    return env.model.nv, env.model.ngeom, best / steps * 1e3
+
+
+def main():
+    for name in SCENE:
+        spec = slotted(name)
+        objects.OBJECTS[spec.name] = spec
+    slots = ["slot_" + n for n in SCENE]
+    rows = [
+        ("A exp2 model", *ms_per_step("exp2", SCENE)),
+        ("B the 5 objects only", *ms_per_step(SCENE, SCENE)),
+        ("C 5 template slots", *ms_per_step(slots, slots)),
+    ]
+    print("| model | nv | ngeom | ms per step (1 world) |\n|---|---:|---:|---:|")
+    for r in rows:
+        print("| %s | %d | %d | %.3f |" % r)
+
+
+if __name__ == "__main__":
+    main()
