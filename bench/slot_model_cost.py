@@ -6,7 +6,8 @@
      2 spheres, 3 capsules), the ones its object does not use parked 10 m above it (nv 38).
 
 C is what an env with per-world object shapes (batched model fields) would simulate.
-Measured 2026-12-13 on the 2-core dev machine: A 1.50, B 0.83, C 1.87 ms: C does not pay.
+Measured 2026-12-13 on the 2-core dev machine, twice, nothing else running: A 1.39, B 0.77,
+C 0.90-0.92 ms (a first run beside the test suite gave C 1.87: time it on an idle machine).
 
     python bench/slot_model_cost.py
 """
