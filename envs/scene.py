@@ -6,9 +6,9 @@ orientation as the world. Objects that are not in the current scene wait at park
 far outside the workspace and the camera's view, floating 1 m above the table: an upward
 force equal to their weight (``Data.xfrc_applied``, see :func:`hold_parked`) keeps them
 there, touching nothing. Why not let them rest on the table: every resting object makes
-contacts (a can 16), and MJX keeps only the ``max_contact_points`` deepest of all candidate
-contacts in a world; 9 parked objects took 30-40 of the 48 slots, and the objects in the
-scene lost their table and neighbour contacts (they sank and jittered).
+contacts (a box 4, a can 8), and MJX keeps only the ``max_contact_points`` deepest of all
+candidate contacts in a world; 9 parked objects took 30-40 of the 48 slots, and the
+objects in the scene lost their table and neighbour contacts (they sank and jittered).
 
 Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 - 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
