@@ -59,8 +59,8 @@ def c_mujoco_steps_per_s(env, data, n_steps=5000):
     """C MuJoCo steps/s from world 0 of the batched mjx.Data ``data``."""
     specs = [objects.OBJECTS[o] for o in env.object_names]
     xml = scene.scene_xml(specs, scene.PhysicsOptions(**env.config.physics.to_dict()))
-    first = [np.asarray(x[0]) for x in (data.qpos, data.ctrl, data.xfrc_applied)]
-    return c_mujoco.steps_per_s(xml, *first[:2], n_steps, xfrc=first[2])
+    qpos, ctrl, xfrc = (np.asarray(x[0]) for x in (data.qpos, data.ctrl, data.xfrc_applied))
+    return c_mujoco.steps_per_s(xml, qpos, ctrl, n_steps, xfrc=xfrc)
 
 
 def main():

@@ -11,8 +11,8 @@ and success per planner branch, and the mean commanded TCP height; and where
 from __future__ import annotations
 
 import argparse
-import gzip
 import collections
+import gzip
 import json
 
 import numpy as np

@@ -115,8 +115,8 @@ def test_parked_objects_touch_nothing_and_the_scene_keeps_its_contacts(dense_env
     env, m = dense_env, dense_env.model
     for name in ("a", "b", "exp1"):
         state = scenes[name]
-        in_scene = {int(env.handles.object_body[o]) for o in np.asarray(state.slot_object)}
-        parked = [o for o in range(len(env.object_names)) if int(env.handles.object_body[o]) not in in_scene]
+        in_scene = {int(o) for o in np.asarray(state.slot_object)}
+        parked = [o for o in range(len(env.object_names)) if o not in in_scene]
         qpos = np.asarray(state.data.qpos)
         for o in parked:  # still where they were put, after the 0.4 s settle
             np.testing.assert_allclose(qpos[env.handles.object_qpos[o] + 2], scene.PARKING_HEIGHT_M, atol=1e-4)
