@@ -142,7 +142,14 @@ class ClutterEnv:
             raise ValueError("depth_hole_fraction must be in [0, 1) and depth_noise_std_m >= 0")
 
     def planner_config(self, **overrides) -> planner_lib.PlannerConfig:
-        """The planner's configuration for this env's camera."""
+        """The planner's configuration for this env's camera.
+
+        The window is twice the planner's default (256 reference pixels, 128 at the env's
+        320 x 240): the env's images are small, so every object of the set, the 20 cm
+        banana included, is planned on every pixel (at the default window the long ones would
+        be sampled every 2nd pixel, ~4 mm apart, a spoon handle 2-3 samples wide). Table 3's
+        figures were measured so."""
+        overrides.setdefault("window_px", 256)
         return planner_lib.PlannerConfig(**overrides).for_camera(self.intrinsics)
 
     # ------------------------------------------------------------------ reset

@@ -25,8 +25,12 @@ object's top plus the insertion depth (:func:`insertion_depth`), never deeper
 than the table minus a clearance. Invalid grasps keep finite numbers and carry a reason code
 (:data:`REASONS`); nothing in here raises on bad data inside ``jit``.
 
-Everything runs on a static window of ``window_px`` around the mask's centroid (so cost does
-not grow with the image); an object that does not fit is reported (``larger_than_window``).
+Everything runs on a static window of ``window_px`` x ``window_px`` samples around the mask's
+centroid, so the cost per object is the same for every object and every image size: an object
+whose box and margin fit ``window_px`` pixels is sampled at every pixel; a larger one at every
+2nd (4th, ... up to ``max_stride``) pixel of each row and column, real readings, never blends
+(an image pyramid without the filtering). An object that does not fit even then is reported
+(``larger_than_window``).
 Pure and jit-able; ``jax.vmap`` over objects or scenes; :func:`plan_scene` plans every id of
 a segmentation at once.
 """
@@ -121,7 +125,11 @@ class PlannerConfig:
       obstacle_threshold_m: a ring area this much shallower than free space is an obstacle
         (half of the generator's smallest gap).
       min_mask_px: smaller masks are rejected (``mask_too_small``).
-      window_px: side of the static window the planner works in.
+      window_px: side of the static window the planner works in, samples. Objects up to
+        about ``window_px`` pixels (box plus margins) are sampled at every pixel, larger ones
+        at a stride of 2, 4, ... pixels; cost per object grows with ``window_px**2``.
+      max_stride: the largest sampling stride (a power of two); an object that does not fit
+        ``window_px * max_stride`` pixels is ``larger_than_window``.
       background_quantile: quantile of the valid depths taken as the table depth.
     """
 
@@ -144,7 +152,8 @@ class PlannerConfig:
     table_clearance_m: float = 0.005
     obstacle_threshold_m: float = 0.025
     min_mask_px: int = 20
-    window_px: int = 256
+    window_px: int = 128
+    max_stride: int = 4
     background_quantile: float = 0.9
 
     def __post_init__(self):
@@ -156,6 +165,8 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.edge_discount must be in [0, 1], got {self.edge_discount}")
         if not 0 <= self.free_ratio_threshold <= 100:
             raise ValueError(f"PlannerConfig.free_ratio_threshold must be in [0, 100], got {self.free_ratio_threshold}")
+        if self.max_stride < 1 or self.max_stride & (self.max_stride - 1):
+            raise ValueError(f"PlannerConfig.max_stride must be a power of two >= 1, got {self.max_stride}")
         if self.max_subareas < 1 or self.pieces_per_band < 1:
             raise ValueError("PlannerConfig.max_subareas and pieces_per_band must be >= 1")
         if not 0 < self.background_quantile <= 1:
@@ -301,7 +312,9 @@ def estimate_background(depth, config=PlannerConfig()):
 @functools.partial(jax.jit, static_argnames=("method", "config", "downsample"))
 def _plan_jit(depth, mask, params, background, method, config, downsample):
     small = _small_config(config, downsample)
-    grasp = _plan(_subsample(depth, downsample), _subsample(mask, downsample), params, background, method, small)
+    depth, labels = _subsample(depth, downsample), _subsample(mask, downsample).astype(jnp.int32)
+    stats = jax.tree.map(lambda a: a[0], _label_stats(depth, labels, 1))
+    grasp = _plan(depth, labels, 1, stats, params, background, method, small)
     return _to_full_pixels(grasp, downsample)
 
 
@@ -311,8 +324,9 @@ def _plan_scene_jit(depth, segmentation, params, method, config, max_objects, do
     ids = jnp.arange(1, max_objects + 1)
     small = _small_config(config, downsample)
     small_depth, small_seg = _subsample(depth, downsample), _subsample(segmentation, downsample)
-    plan = lambda i: _to_full_pixels(_plan(small_depth, small_seg == i, params, background, method, small), downsample)
-    return jax.vmap(plan)(ids)
+    stats = _label_stats(small_depth, small_seg, max_objects)
+    plan = lambda i, st: _to_full_pixels(_plan(small_depth, small_seg, i, st, params, background, method, small), downsample)
+    return jax.vmap(plan)(ids, stats)
 
 
 # ---------------------------------------------------------------------------------------
@@ -397,25 +411,33 @@ def _hull_candidates(us, vs, mask):
     return points, jnp.concatenate([has, has])
 
 
-def _box_of_points(points, ok, centroid, phi):
-    """Object-frame box (xmin, xmax, ymin, ymax) of points, and its area in whole pixels."""
-    du, dv = points[:, 0] - centroid[0], points[:, 1] - centroid[1]
-    c, s = jnp.cos(phi), jnp.sin(phi)  # the rotation of tiles_lib.object_frame_coords
-    x, y = du * c - dv * s, du * s + dv * c
+def _object_frame(us, vs, centroid, phi):
+    """Object-frame (x, y) of image points (the rotation of tiles_lib.object_frame_coords)."""
+    du, dv = us - centroid[0], vs - centroid[1]
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    return du * c - dv * s, du * s + dv * c
+
+
+def _box_of_points(points, ok, centroid, phi, pixel):
+    """Object-frame box (xmin, xmax, ymin, ymax) of points, and its area in whole samples
+    (each sample covers ``pixel`` x ``pixel`` image pixels)."""
+    x, y = _object_frame(points[:, 0], points[:, 1], centroid, phi)
     xmin, xmax = _masked_min_max(x, ok)
     ymin, ymax = _masked_min_max(y, ok)
-    return (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + 1.0) * (ymax - ymin + 1.0), 1.0)
+    return (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + pixel) * (ymax - ymin + pixel), 1.0)
 
 
-def _mask_geometry(us, vs, mask, n) -> MaskGeometry:
+def _mask_geometry(us, vs, mask, pixel=1.0) -> MaskGeometry:
+    """Geometry of the mask samples at image coordinates (us, vs), ``pixel`` pixels apart."""
+    n = jnp.sum(mask)
     centroid, phi, anisotropy = _pca_rotation(us, vs, mask, n)
     points, ok = _hull_candidates(us, vs, mask)
     steps = phi + jnp.arange(ISOTROPIC_CANDIDATES) * (0.5 * jnp.pi / ISOTROPIC_CANDIDATES)
-    areas = jax.vmap(lambda p: _box_of_points(points, ok, centroid, p)[1])(steps)
+    areas = jax.vmap(lambda p: _box_of_points(points, ok, centroid, p, pixel)[1])(steps)
     phi = jnp.where(anisotropy < ISOTROPY_THRESHOLD, steps[jnp.argmin(areas)], phi)
-    (xmin, xmax, ymin, ymax), a_box = _box_of_points(points, ok, centroid, phi)
-    x, y = tiles_lib.object_frame_coords(mask.shape, tiles_lib.ObjectArea(centroid, jnp.ones(2), phi))
-    free_ratio = jnp.clip((a_box - n) / a_box * 100.0, 0.0, 100.0)
+    (xmin, xmax, ymin, ymax), a_box = _box_of_points(points, ok, centroid, phi, pixel)
+    x, y = _object_frame(us, vs, centroid, phi)
+    free_ratio = jnp.clip((a_box - n * pixel * pixel) / a_box * 100.0, 0.0, 100.0)
     box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
     return MaskGeometry(centroid, phi, jnp.stack([xmin, xmax, ymin, ymax]), box_center, free_ratio, x, y)
 
@@ -426,7 +448,7 @@ def mask_geometry(mask) -> MaskGeometry:
     vs, us = jnp.meshgrid(
         jnp.arange(mask.shape[0], dtype=jnp.float32), jnp.arange(mask.shape[1], dtype=jnp.float32), indexing="ij"
     )
-    return _mask_geometry(us, vs, mask, jnp.sum(mask))
+    return _mask_geometry(us, vs, mask)
 
 
 def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
@@ -470,8 +492,10 @@ def _strip_extent(xs, ys, mask, center, angle, half_width, pixel_size):
     return jnp.where(jnp.any(sel), hi - lo + pixel_size, 0.0)
 
 
-def _divided_candidates(x, y, mask, box, config, s):
+def _divided_candidates(x, y, mask, box, config, s, pixel):
     """Subareas of the divided branch: bands along the major axis, pieces within a band.
+
+    ``x``, ``y``: object-frame coordinates (image pixels) of samples ``pixel`` pixels apart.
 
     Returns per candidate (C = max_subareas * pieces_per_band): centre (C, 2) and half
     extents (C, 2) in the object frame, band index (C,), validity (C,), and the (H, W)
@@ -479,12 +503,12 @@ def _divided_candidates(x, y, mask, box, config, s):
     """
     xmin, xmax, ymin, ymax = box
     s_max, k = config.max_subareas, config.pieces_per_band
-    length = ymax - ymin + 1.0
+    length = ymax - ymin + pixel
     band_h = length / s
-    band = jnp.clip(jnp.floor((y - (ymin - 0.5)) / band_h), 0, s - 1).astype(jnp.int32)
-    gap = config.piece_gap_px
-    n_bins = int(np.ceil(1.5 * config.window_px / gap)) + 2
-    bin_ = jnp.clip(jnp.floor((x - (xmin - 0.5)) / gap), 0, n_bins - 1).astype(jnp.int32)
+    band = jnp.clip(jnp.floor((y - (ymin - 0.5 * pixel)) / band_h), 0, s - 1).astype(jnp.int32)
+    gap = config.piece_gap_px * pixel  # samples `pixel` apart: a gap of 1 bin is no gap
+    n_bins = int(np.ceil(1.5 * config.window_px / config.piece_gap_px)) + 2
+    bin_ = jnp.clip(jnp.floor((x - (xmin - 0.5 * pixel)) / gap), 0, n_bins - 1).astype(jnp.int32)
     flat = jnp.where(mask, band * n_bins + bin_, s_max * n_bins).reshape(-1)
     occ = jax.ops.segment_sum(jnp.ones_like(flat), flat, num_segments=s_max * n_bins + 1)[:-1]
     occ = occ.reshape(s_max, n_bins) > 0
@@ -506,47 +530,100 @@ def _divided_candidates(x, y, mask, box, config, s):
     cx_max = jax.ops.segment_max(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
     band_of = jnp.arange(s_max * k) // k
     valid = (top_count.reshape(-1) > 0) & (band_of < s)
-    y_lo = ymin - 0.5 + band_of * band_h
+    y_lo = ymin - 0.5 * pixel + band_of * band_h
     center = jnp.stack([(cx_min + cx_max) / 2, y_lo + band_h / 2], -1)
-    half = jnp.stack([(cx_max - cx_min + 1.0) / 2, jnp.broadcast_to(band_h / 2, cx_min.shape)], -1)
+    half = jnp.stack([(cx_max - cx_min + pixel) / 2, jnp.broadcast_to(band_h / 2, cx_min.shape)], -1)
     center = jnp.where(valid[:, None], center, 0.0)
     half = jnp.where(valid[:, None], half, 1.0)
     return center, half, band_of, valid, cand
 
 
+@struct.dataclass
+class _LabelStats:
+    """Whole-image statistics of one label of a label image (leading axes: one per label).
+
+    Attributes:
+      per_row: (H,) int32 pixels of the label in each row; per_col: (W,) in each column.
+      with_depth: () int32 of them with a valid depth; depth_sum: () their depth sum, metres.
+    """
+
+    per_row: jax.Array
+    per_col: jax.Array
+    with_depth: jax.Array
+    depth_sum: jax.Array
+
+
+def _label_stats(depth, labels, max_label) -> _LabelStats:
+    """:class:`_LabelStats` of labels 1..max_label, leading axis ``max_label``, in one pass
+    over the image (two scatter-adds; per-label full-image reductions would read it once per
+    label). Labels outside 1..max_label are ignored."""
+    h, w = labels.shape
+    lab = jnp.where((labels >= 1) & (labels <= max_label), labels, 0)
+    ok = tiles_lib.valid_depth(depth)
+    rows = jnp.broadcast_to(jnp.arange(h)[:, None], (h, w))
+    cols = jnp.broadcast_to(jnp.arange(w)[None, :], (h, w))
+    row_values = jnp.stack([jnp.ones((h, w), jnp.float32), ok.astype(jnp.float32), jnp.where(ok, depth, 0.0)], -1)
+    by_row = jax.ops.segment_sum(row_values.reshape(-1, 3), (lab * h + rows).reshape(-1), num_segments=(max_label + 1) * h)
+    by_row = by_row.reshape(max_label + 1, h, 3)[1:]
+    by_col = jax.ops.segment_sum(jnp.ones(h * w, jnp.int32), (lab * w + cols).reshape(-1), num_segments=(max_label + 1) * w)
+    return _LabelStats(
+        per_row=jnp.round(by_row[..., 0]).astype(jnp.int32),
+        per_col=by_col.reshape(max_label + 1, w)[1:],
+        with_depth=jnp.round(jnp.sum(by_row[..., 1], -1)).astype(jnp.int32),
+        depth_sum=jnp.sum(by_row[..., 2], -1),
+    )
+
+
 @full_precision
-def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Grasp:
+def _plan(depth, labels, label, stats: _LabelStats, model, background, method, config: PlannerConfig) -> Grasp:
+    """Plans the object ``labels == label``; ``stats`` are its :func:`_label_stats`."""
     h, w = depth.shape
     k = config.intrinsics
-    mask = mask.astype(bool)
-    ok_depth = tiles_lib.valid_depth(depth)
-    n = jnp.sum(mask)
-    n_depth = jnp.sum(mask & ok_depth)
-    touches_border = jnp.any(mask[0]) | jnp.any(mask[-1]) | jnp.any(mask[:, 0]) | jnp.any(mask[:, -1])
+    per_col, per_row = stats.per_col, stats.per_row
+    n = jnp.sum(per_row)
+    n_depth = stats.with_depth
+    touches_border = (per_row[0] > 0) | (per_row[-1] > 0) | (per_col[0] > 0) | (per_col[-1] > 0)
 
-    # Static window around the centroid.
-    wh, ww = min(config.window_px, h), min(config.window_px, w)
+    # The mask's centroid, box and mean depth on the whole image decide the window.
     nn = jnp.maximum(n, 1)
-    cu_full = jnp.sum(mask, axis=0) @ jnp.arange(w, dtype=jnp.float32) / nn
-    cv_full = jnp.sum(mask, axis=1) @ jnp.arange(h, dtype=jnp.float32) / nn
-    top = jnp.clip(jnp.round(cv_full).astype(jnp.int32) - wh // 2, 0, h - wh)
-    left = jnp.clip(jnp.round(cu_full).astype(jnp.int32) - ww // 2, 0, w - ww)
-    d_w = jax.lax.dynamic_slice(depth, (top, left), (wh, ww))
-    m_w = jax.lax.dynamic_slice(mask, (top, left), (wh, ww))
-    ok_w = tiles_lib.valid_depth(d_w)
-    offset = jnp.stack([left, top]).astype(jnp.float32)
-    larger_than_window = jnp.sum(m_w) < n
-    vs, us = jnp.meshgrid(jnp.arange(wh, dtype=jnp.float32), jnp.arange(ww, dtype=jnp.float32), indexing="ij")
-
-    geo = _mask_geometry(us, vs, m_w, n)
-    centroid, phi, x, y, free_ratio, box_center = geo.centroid, geo.rotation, geo.x, geo.y, geo.free_ratio, geo.box_center
-    xmin, xmax, ymin, ymax = geo.box
-    box_w, box_l = xmax - xmin + 1.0, ymax - ymin + 1.0
-
-    d_obj_mean = jnp.sum(jnp.where(m_w & ok_w, d_w, 0.0)) / jnp.maximum(jnp.sum(m_w & ok_w), 1)
+    cu_full = per_col @ jnp.arange(w, dtype=jnp.float32) / nn
+    cv_full = per_row @ jnp.arange(h, dtype=jnp.float32) / nn
+    umin, umax = _masked_min_max(jnp.arange(w, dtype=jnp.float32), per_col > 0)
+    vmin, vmax = _masked_min_max(jnp.arange(h, dtype=jnp.float32), per_row > 0)
+    d_obj_mean = stats.depth_sum / jnp.maximum(n_depth, 1)
     d_obj_mean = jnp.where(n_depth > 0, d_obj_mean, jnp.maximum(background, 0.5))
     px_per_m = k.fx / d_obj_mean
     margin_px = config.margin_m * px_per_m
+
+    # Static window of wh x ww samples, `stride` pixels apart: the smallest stride whose
+    # window holds the mask and its margin ring around the centroid.
+    wh, ww = min(config.window_px, h), min(config.window_px, w)
+    reach = jnp.max(jnp.stack([cu_full - umin, umax - cu_full, cv_full - vmin, vmax - cv_full])) + margin_px + 1.0
+    strides = jnp.asarray(2 ** np.arange(int(math.log2(config.max_stride)) + 1))
+    fits_window = reach <= strides * (min(wh, ww) // 2)
+    stride = strides[jnp.where(jnp.any(fits_window), jnp.argmax(fits_window), len(strides) - 1)]
+
+    def window_start(center, size, image_size):
+        span = stride * size
+        start = jnp.clip(jnp.round(center).astype(jnp.int32) - span // 2, 0, image_size - span)
+        return jnp.where(span <= image_size, start, (image_size - span) // 2)  # wider than the image: centred
+
+    top, left = window_start(cv_full, wh, h), window_start(cu_full, ww, w)
+    rows = top + stride * jnp.arange(wh)
+    cols = left + stride * jnp.arange(ww)
+    d_w = depth.at[rows[:, None], cols[None, :]].get(mode="fill", fill_value=0.0)  # outside the image: a hole
+    m_w = labels.at[rows[:, None], cols[None, :]].get(mode="fill", fill_value=0) == label
+    ok_w = tiles_lib.valid_depth(d_w)
+    pixel = stride.astype(jnp.float32)
+    larger_than_window = (n > 0) & (
+        (umin < left) | (umax > cols[-1]) | (vmin < top) | (vmax > rows[-1])
+    )
+    vs, us = jnp.meshgrid(rows.astype(jnp.float32), cols.astype(jnp.float32), indexing="ij")  # image pixels
+
+    geo = _mask_geometry(us, vs, m_w, pixel)
+    centroid, phi, x, y, free_ratio, box_center = geo.centroid, geo.rotation, geo.x, geo.y, geo.free_ratio, geo.box_center
+    xmin, xmax, ymin, ymax = geo.box
+    box_w, box_l = xmax - xmin + pixel, ymax - ymin + pixel
 
     layout = tiles_lib.IAF17 if method == "idt" else tiles_lib.MAF9
     branch = jnp.int32(BRANCH_BASELINE)
@@ -559,14 +636,18 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         center, angle_obj, rot = centroid, jnp.float32(0.0), phi
         quality = background - d_obj_mean
     elif method == "maf":
-        umin, umax = _masked_min_max(us, m_w)
+        umin, umax = _masked_min_max(us, m_w)  # on the samples, as the idt box
         vmin, vmax = _masked_min_max(vs, m_w)
         area = tiles_lib.ObjectArea(
             jnp.stack([(umin + umax) / 2, (vmin + vmax) / 2]),
-            jnp.stack([(umax - umin + 1) / 2, (vmax - vmin + 1) / 2]),
+            jnp.stack([(umax - umin + pixel) / 2, (vmax - vmin + pixel) / 2]),
             jnp.float32(0.0),
         )
-        tile = tiles_lib.make_tile(d_w, area, margin_px, layout)
+        image_frame = tiles_lib.grid_frame(jnp.zeros(2), jnp.float32(0.0), (cols[0], rows[0]), pixel)  # x = u, y = v
+        mean, count = tiles_lib.shared_frame_area_means(
+            d_w, image_frame, area.center[None], area.half_extent[None], margin_px, layout
+        )
+        tile = jax.tree.map(lambda a: a[0], tiles_lib.tile_from_means(mean, count, layout))
         angle_obj = gpem.predict_angle(model, tile.image[None])[0]
         center, rot = area.center, jnp.float32(0.0)
         d_env, d_obj = _ring_stats(tile, layout)
@@ -574,25 +655,27 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
     else:  # idt
         s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
-        c_xy, c_half, c_band, c_valid, c_of_pixel = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s)
+        c_xy, c_half, c_band, c_valid, c_of_pixel = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s, pixel)
         c_center = jax.vmap(lambda p: _to_image(centroid, p, phi))(c_xy)
         # The whole box first, then every subarea: all share the PCA frame, so one pass.
         box_xy = jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2])
         centers_xy = jnp.concatenate([box_xy[None], c_xy])
         halves = jnp.concatenate([jnp.stack([box_w / 2, box_l / 2])[None], c_half])
-        mean, count = tiles_lib.shared_frame_area_means(d_w, x, y, centers_xy, halves, margin_px, layout)
-        all_tiles = tiles_lib.tile_from_means(mean, count, layout)
-        angles = gpem.predict_angle(model, all_tiles.image)
-        d_env, d_obj = jax.vmap(lambda t: _ring_stats(t, layout))(all_tiles)
+        window_frame = tiles_lib.grid_frame(centroid, phi, (cols[0], rows[0]), pixel)
+        mean, count = tiles_lib.shared_frame_area_means(d_w, window_frame, centers_xy, halves, margin_px, layout)
+        # GQ needs only the area depths; the tile image and GPEM only for the winner.
+        _, filled, reference = tiles_lib.normalise_areas(mean, count > 0, layout)
+        all_areas = tiles_lib.Tile(image=jnp.zeros(len(mean)), area_depth=filled, valid=count > 0, reference=reference)
+        d_env, d_obj = jax.vmap(lambda t: _ring_stats(t, layout))(all_areas)
         gq = d_env - d_obj
         c_gq = grasp_quality(d_env[1:], d_obj[1:], c_band, s, config.edge_discount)
         c_gq = jnp.where(c_valid & jnp.isfinite(c_gq), c_gq, -jnp.inf)
         best = jnp.argmax(c_gq)
         divided = (free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
         pick = jnp.where(divided, best + 1, 0)
-        tile = jax.tree.map(lambda a: a[pick], all_tiles)
+        tile = tiles_lib.tile_from_means(mean[pick], count[pick], layout)
         center = jnp.concatenate([box_center[None], c_center])[pick]
-        angle_obj, rot = angles[pick], phi
+        angle_obj, rot = gpem.predict_angle(model, tile.image[None])[0], phi
         quality = jnp.where(divided, c_gq[best], gq[0])
         tile_reference = tile.reference
         chosen_member = jnp.where(divided, c_of_pixel == best, m_w)
@@ -603,12 +686,12 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     angle = camera_lib.wrap_half_pi(angle_obj + rot)
     top_depth = jnp.min(jnp.where(chosen_member & ok_w, d_w, jnp.inf))
     top_depth = jnp.where(jnp.isfinite(top_depth), top_depth, d_obj_mean)
-    m_per_px = top_depth / k.fx
+    m_per_sample = top_depth / k.fx * pixel
     # Metric extents: back-project every window pixel with its own depth (holes: the top's).
     d_metric = jnp.where(ok_w, d_w, top_depth)
-    xs = (us + offset[0] - k.cx) * d_metric / k.fx
-    ys = (vs + offset[1] - k.cy) * d_metric / k.fy
-    center_m = (center + offset - jnp.stack([k.cx, k.cy])) * top_depth / jnp.stack([k.fx, k.fy])
+    xs = (us - k.cx) * d_metric / k.fx
+    ys = (vs - k.cy) * d_metric / k.fy
+    center_m = (center - jnp.stack([k.cx, k.cy])) * top_depth / jnp.stack([k.fx, k.fy])
     if class_angles is None:
         candidates = angle[None]
         allowed = jnp.ones(1, bool)
@@ -617,7 +700,7 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
         candidates = jnp.concatenate([angle[None], camera_lib.wrap_half_pi(cls + rot)])
         allowed = jnp.concatenate([jnp.ones(1, bool), free_classes])
     half_pad_m = 0.5 * config.finger_width_m
-    extents = jax.vmap(lambda a: _strip_extent(xs, ys, m_w, center_m, a, half_pad_m, m_per_px))(candidates)
+    extents = jax.vmap(lambda a: _strip_extent(xs, ys, m_w, center_m, a, half_pad_m, m_per_sample))(candidates)
     fits = allowed & (extents < config.gripper_stroke_m)
     turn = jnp.abs(camera_lib.wrap_half_pi(candidates - angle))
     choice = jnp.argmin(jnp.where(fits, turn, jnp.inf))
@@ -646,7 +729,7 @@ def _plan(depth, mask, model, background, method, config: PlannerConfig) -> Gras
     def finite(a, fill=0.0):
         return jnp.where(jnp.isfinite(a), a, fill).astype(jnp.float32)
 
-    uv = center + offset
+    uv = center
     return Grasp(
         u=finite(uv[0]),
         v=finite(uv[1]),

@@ -324,8 +324,58 @@ def render_tile(values: jax.Array, layout: TileLayout) -> jax.Array:
     return values[..., jnp.asarray(layout.pixel_area)]
 
 
+@struct.dataclass
+class GridFrame:
+    """Object-frame coordinates of a regular grid of pixels: pixel (row r, column c) of the
+    depth array lies at ``origin + r * per_row + c * per_col`` (each (2,) = (x, y), pixels).
+
+    Built by :func:`grid_frame`; the planner's strided windows are such grids."""
+
+    origin: jax.Array
+    per_row: jax.Array
+    per_col: jax.Array
+
+    def coords(self, shape: tuple[int, int]) -> tuple[jax.Array, jax.Array]:
+        """(x, y), each (H, W): object-frame coordinates of every pixel of the grid."""
+        r = jnp.arange(shape[0], dtype=jnp.float32)[:, None]
+        c = jnp.arange(shape[1], dtype=jnp.float32)[None, :]
+        return tuple(self.origin[i] + r * self.per_row[i] + c * self.per_col[i] for i in range(2))
+
+
+def grid_frame(center, rotation, top_left=(0.0, 0.0), stride=1.0) -> GridFrame:
+    """The :class:`GridFrame` of the image pixels ``(u, v) = top_left + stride * (c, r)`` in
+    the object frame centred at image point ``center`` (u, v) with ``rotation`` (radians)."""
+    c, s = jnp.cos(rotation), jnp.sin(rotation)
+    du, dv = top_left[0] - center[0], top_left[1] - center[1]
+    origin = jnp.stack([du * c - dv * s, du * s + dv * c])
+    return GridFrame(origin, stride * jnp.stack([-s, c]), stride * jnp.stack([c, s]))
+
+
+def _grid_count_at_or_below(breaks: jax.Array, q0, dq_row, dq_col, shape) -> jax.Array:
+    """``#{breaks <= q(r, c)}`` for every pixel of an (H, W) grid whose coordinate is affine,
+    ``q(r, c) = q0 + r * dq_row + c * dq_col`` (``searchsorted(breaks, q, "right")``).
+
+    Along a row q is monotone in c, so each breakpoint is crossed at one column: scatter a 1
+    at every (row, crossing column), then a prefix sum along the row counts them. That is
+    H x N crossings instead of H x W binary searches (a few times faster on a CPU). Pixels
+    within float32 rounding (~1e-5 px) of a breakpoint may land on either side."""
+    h, w = shape
+    n = breaks.shape[0]
+    along_row = q0 + dq_row * jnp.arange(h, dtype=jnp.float32)  # q at column 0
+    step = jnp.where(dq_col == 0, 1e-20, dq_col)  # a constant row: every crossing off the grid
+    t = (breaks[None, :] - along_row[:, None]) / step  # (H, N): where q(r, t) = break
+    # step > 0: counted from column ceil(t); step < 0: counted up to floor(t), i.e. all but
+    # those counted from floor(t) + 1.
+    first = jnp.where(step > 0, jnp.ceil(t), jnp.floor(t) + 1.0)
+    first = jnp.clip(first, 0, w).astype(jnp.int32)  # w: never on the grid
+    rows = jnp.broadcast_to(jnp.arange(h)[:, None], first.shape)
+    hits = jnp.zeros((h, w + 1), jnp.int32).at[rows, first].add(1)
+    from_left = jnp.cumsum(hits[:, :w], axis=1)
+    return jnp.where(step > 0, from_left, n - from_left)
+
+
 def shared_frame_area_means(
-    depth: jax.Array, x: jax.Array, y: jax.Array, centers: jax.Array, half_extents: jax.Array, margin, layout: TileLayout
+    depth: jax.Array, frame: GridFrame, centers: jax.Array, half_extents: jax.Array, margin, layout: TileLayout
 ) -> tuple[jax.Array, jax.Array]:
     """:func:`area_means` of many object areas that share one rotation, in one pass.
 
@@ -341,7 +391,7 @@ def shared_frame_area_means(
 
     Args:
       depth: (H, W) metres; holes (0 / NaN / inf) are never averaged in.
-      x, y: (H, W) object-frame coordinates of every pixel, pixels (any common origin).
+      frame: where every pixel of ``depth`` lies in the object frame (:func:`grid_frame`).
       centers: (C, 2) area centres in that frame; half_extents: (C, 2).
       margin: context margin, pixels (scalar).
       layout: the tile layout.
@@ -356,8 +406,9 @@ def shared_frame_area_means(
     by, bx = jnp.sort(row_edges.reshape(-1)), jnp.sort(col_edges.reshape(-1))
     ny, nx = by.size + 1, bx.size + 1
     # Strip of each pixel: how many breakpoints lie at or below its coordinate.
-    strip_y = jnp.searchsorted(by, y.reshape(-1), side="right")
-    strip_x = jnp.searchsorted(bx, x.reshape(-1), side="right")
+    o, dr, dc = frame.origin, frame.per_row, frame.per_col
+    strip_x = _grid_count_at_or_below(bx, o[0], dr[0], dc[0], depth.shape).reshape(-1)
+    strip_y = _grid_count_at_or_below(by, o[1], dr[1], dc[1], depth.shape).reshape(-1)
     ok = valid_depth(depth).reshape(-1)
     # Depths relative to one level keep the float32 prefix sums precise to well under 0.1 mm.
     level = jnp.sum(jnp.where(ok, depth.reshape(-1), 0.0)) / jnp.maximum(jnp.sum(ok), 1)

@@ -251,9 +251,10 @@ def test_wide_along_model_angle_falls_back_to_a_free_direction():
     mask, obstacles = hemmed_in(4, 0.0, width=40, length=130)
     g = planner.plan_grasp(scene(mask, obstacles), mask, method="idt")
     assert not bool(g.valid) and g.reason_name() == "too_wide"
-    # Free all round: the across direction fits.
+    # Free all round: the across direction fits (GPEM regresses the angle, about 1 degree
+    # off on this bar; every fallback direction is 22.5 degrees away).
     g = planner.plan_grasp(scene(mask), mask, method="idt")
-    assert bool(g.valid) and angle_diff_deg(math.degrees(float(g.angle)), 0.0) < 1
+    assert bool(g.valid) and angle_diff_deg(math.degrees(float(g.angle)), 0.0) < 2
 
 
 # ---------------------------------------------------------------------------------------
@@ -326,7 +327,43 @@ def test_camera_round_trip_and_world_pose():
 
 def test_for_camera_scales_pixel_quantities():
     c = CFG.for_camera(camera.Intrinsics().scaled(320, 240))
-    assert c.n_div_px == pytest.approx(15.0) and c.window_px == 128
+    assert c.n_div_px == pytest.approx(15.0) and c.window_px == 64
+
+
+def test_large_objects_are_sampled_sparser_with_the_same_grasp():
+    """Objects larger than the 128-sample window are planned on every 2nd (4th) pixel: the
+    same grasps as planning them on every pixel of a window twice as wide."""
+    seg = np.zeros((H, W), np.int32)
+    masks = [rectangle(170, 150, 40, 180, 20), banana(250, 300, 110, 26, 110, 10), c_shape(520, 330, 150, 24, -15)]
+    for i, m in enumerate(masks):
+        seg[m] = i + 1
+    depth = np.full((H, W), TABLE, np.float32)
+    depth[seg > 0] = TOP
+    every_pixel = PlannerConfig(window_px=256)
+    for method in ("pca", "maf", "idt"):
+        sparse = planner.plan_scene(depth, seg, method=method, max_objects=3)
+        dense = planner.plan_scene(depth, seg, method=method, max_objects=3, config=every_pixel)
+        assert bool(np.all(sparse.valid)) and bool(np.all(dense.valid))
+        np.testing.assert_array_equal(np.asarray(sparse.branch), np.asarray(dense.branch))
+        np.testing.assert_allclose(np.asarray(sparse.width), np.asarray(dense.width), atol=0.003)
+        np.testing.assert_allclose(np.asarray(sparse.free_ratio), np.asarray(dense.free_ratio), atol=3.0)
+        if method == "idt":  # (pca and maf grasp the banana's and the C's centres, off the object)
+            for i in range(3):
+                assert seg[int(round(float(sparse.v[i]))), int(round(float(sparse.u[i])))] == i + 1, i
+        # The bar's whole-box grasp lands on the same spot at the same angle.
+        assert abs(float(sparse.u[0] - dense.u[0])) <= 2.0 and abs(float(sparse.v[0] - dense.v[0])) <= 2.0
+        assert angle_diff_deg(math.degrees(sparse.angle[0]), math.degrees(dense.angle[0])) < 3.0
+
+
+def test_object_larger_than_the_widest_window_is_reported():
+    mask = rectangle(320, 240, 30, 100, 0)
+    one_stride = PlannerConfig(window_px=64, max_stride=1)
+    g = planner.plan_grasp(scene(mask), mask, method="idt", config=one_stride)
+    assert not bool(g.valid) and g.reason_name() == "larger_than_window"
+    g = planner.plan_grasp(scene(mask), mask, method="idt", config=PlannerConfig(window_px=64, max_stride=2))
+    assert bool(g.valid) and abs(float(g.v) - 240) < 2 and abs(float(g.u) - 320) < 2
+    with pytest.raises(ValueError, match="max_stride"):
+        PlannerConfig(max_stride=3)
 
 
 # ---------------------------------------------------------------------------------------

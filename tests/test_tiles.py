@@ -11,8 +11,10 @@ from idt_jax import tiles
 from idt_jax.tiles import IAF17, MAF9, ObjectArea
 
 
-def reference_area_means(depth, center, half_extent, rotation, margin, layout):
-    """Loops over pixels; float64; returns (means, counts, min distance of a pixel to an edge)."""
+def reference_area_means(depth, center, half_extent, rotation, margin, layout, top_left=(0, 0), stride=1):
+    """Loops over pixels; float64; returns (means, counts, min distance of a pixel to an edge).
+
+    Pixel (v, u) of ``depth`` lies at image point ``top_left + stride * (u, v)``."""
     h, w = depth.shape
     g = layout.grid
     n = layout.inner_splits
@@ -28,7 +30,7 @@ def reference_area_means(depth, center, half_extent, rotation, margin, layout):
     c, s = math.cos(rotation), math.sin(rotation)
     for v in range(h):
         for u in range(w):
-            du, dv = u - center[0], v - center[1]
+            du, dv = top_left[0] + stride * u - center[0], top_left[1] + stride * v - center[1]
             x = du * c - dv * s
             y = du * s + dv * c
             closest = min(closest, min(abs(x - e) for e in ex), min(abs(y - e) for e in ey))
@@ -82,27 +84,49 @@ def test_area_means_match_pixel_loop_reference(layout):
 
 
 @pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
-def test_shared_frame_means_match_pixel_loop_reference(layout):
-    """Many areas in one frame (the planner's whole box + subareas), one pass, same means."""
+@pytest.mark.parametrize(
+    "rotation, top_left, stride",
+    [(None, (0.0, 0.0), 1), (0.0, (0.0, 0.0), 1), (math.pi / 2, (0.0, 0.0), 1), (-2.0, (-7.0, 5.0), 2), (None, (3.0, -4.0), 4)],
+    ids=["random", "axis_aligned", "quarter_turn", "strided_2", "strided_4"],
+)
+def test_shared_frame_means_match_pixel_loop_reference(layout, rotation, top_left, stride):
+    """Many areas in one frame (the planner's whole box + subareas), one pass, same means;
+    also on strided, offset pixel grids (the planner's windows) and at the rotations where
+    one axis's coordinate is constant along rows (0 and 90 degrees)."""
     rng = np.random.default_rng(1)
     # Overlapping areas, one sharing edges with another, one partly off the image.
-    centers = np.array([[0.0, 0.0], [1.5, -4.0], [1.5, 2.0], [-6.0, 9.0], [14.0, 0.0]])
-    halves = np.array([[4.0, 8.0], [2.5, 3.0], [2.5, 3.0], [3.0, 2.0], [5.0, 5.0]])
+    centers = np.array([[0.0, 0.0], [1.5, -4.0], [1.5, 2.0], [-6.0, 9.0], [14.0, 0.0]]) * stride
+    halves = np.array([[4.0, 8.0], [2.5, 3.0], [2.5, 3.0], [3.0, 2.0], [5.0, 5.0]]) * stride
     while True:  # a case with no pixel on an edge: float32 and float64 agree on every cell
         depth, center, _, rot, margin = random_case(rng)
+        rot = rot if rotation is None else rotation
+        center = np.asarray(top_left) + stride * center
         ex, ey = np.array([math.cos(rot), -math.sin(rot)]), np.array([math.sin(rot), math.cos(rot)])
         refs = [
-            reference_area_means(depth.astype(np.float64), center + c[0] * ex + c[1] * ey, h, rot, margin, layout)
+            reference_area_means(
+                depth.astype(np.float64), center + c[0] * ex + c[1] * ey, h, rot, margin, layout, top_left, stride
+            )
             for c, h in zip(centers, halves)
         ]
         if min(r[2] for r in refs) > 1e-3:
             break
-    frame = ObjectArea(jnp.asarray(center, jnp.float32), jnp.ones(2), jnp.float32(rot))
-    x, y = tiles.object_frame_coords(depth.shape, frame)
-    mean, count = tiles.shared_frame_area_means(depth, x, y, jnp.asarray(centers), jnp.asarray(halves), margin, layout)
+    frame = tiles.grid_frame(jnp.asarray(center, jnp.float32), jnp.float32(rot), top_left, stride)
+    mean, count = tiles.shared_frame_area_means(depth, frame, jnp.asarray(centers), jnp.asarray(halves), margin, layout)
     for i, (ref_mean, ref_count, _) in enumerate(refs):
         np.testing.assert_array_equal(np.asarray(count[i]), ref_count)
         np.testing.assert_allclose(np.asarray(mean[i]), ref_mean, rtol=1e-5, atol=1e-6)
+
+
+def test_grid_frame_coords_match_object_frame_coords():
+    area = ObjectArea(jnp.array([20.5, 13.0]), jnp.ones(2), jnp.float32(0.7))
+    x, y = tiles.object_frame_coords((30, 40), area)
+    gx, gy = tiles.grid_frame(area.center, area.rotation).coords((30, 40))
+    np.testing.assert_allclose(np.asarray(gx), np.asarray(x), atol=1e-4)
+    np.testing.assert_allclose(np.asarray(gy), np.asarray(y), atol=1e-4)
+    sx, sy = tiles.grid_frame(area.center, area.rotation, (2.0, 1.0), 3).coords((10, 13))
+    np.testing.assert_allclose(np.asarray(sx), np.asarray(x)[1::3, 2::3], atol=1e-4)
+    np.testing.assert_allclose(np.asarray(sy), np.asarray(y)[1::3, 2::3], atol=1e-4)
+
 
 def test_holes_never_averaged_and_empty_areas_flagged():
     depth = np.full((40, 40), 0.8, np.float32)
