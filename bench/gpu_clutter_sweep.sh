@@ -1,34 +1,52 @@
 #!/usr/bin/env bash
-# One GPU call: bench_clutter.py at 256 ... 8192 worlds; at 4096 worlds with a model that
-# holds only 5 objects (what the parked objects' degrees of freedom cost) and with TF32
-# matmuls (what full float32 costs); then bench_planner.py.
-# Every process compiles at once (16 CPU cores); they time one after another (--wait_for),
-# so no two timings share the card.
-#   bash bench/gpu_clutter_sweep.sh OUT_DIR
+# One GPU call: bench_planner.py first, then bench_clutter.py rows side by side: each
+# process compiles at once (16 CPU cores) and times only after the row before it is done
+# (--wait_for), so no two timings share the card. Rows (ROWS, default "w256 w1024 w4096
+# w8192 five"): wN = N worlds of exp2 scenes; five = 4096 worlds of a model holding only 5
+# objects (what the parked objects' degrees of freedom cost); tf32 = 4096 worlds with TF32
+# matmuls. Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
+# returns at most 8 files; the markers live in a temporary folder).
+#   [ROWS="w8192 five"] bash bench/gpu_clutter_sweep.sh OUT_DIR
 set -u
 . "$(dirname "$0")/gpu_lib.sh"
 out=${1:?output folder}
-mkdir -p "$out"
+rows=${ROWS:-w256 w1024 w4096 w8192 five}
+mkdir -p "$out/sweep"
+marks=$(mktemp -d)
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-# Six processes share the card: cap each (on 2026-12-13 two rows died out of memory while
+# Several processes share the card: cap each (on 2026-12-13 two rows died out of memory while
 # the others held what their compilation's autotuning had grown to).
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-0.15}
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
-bench() {  # name, args...  (each touches $out/NAME.compiled once compiled, $out/NAME.done at the end)
-  local name=$1; shift
-  timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/bench_clutter.py "$@" --out "$out/$name.json" \
-    --compiled_marker "$out/$name.compiled" --wait_timeout_s 560 2>&1 | quiet_xla > "$out/$name.log"
-  touch "$out/$name.compiled" "$out/$name.done"  # also when it failed: the others must not wait for it
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/summary.txt"
+python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
+tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
+args_of() {
+  case $1 in
+    five) echo "--worlds 4096 --ray_chunks 32 --object_set brown_brick,sprite_can,spoon,banana,clamp" ;;
+    tf32) echo "--worlds 4096 --ray_chunks 32 --precision tensorfloat32" ;;
+    w4096) echo "--worlds 4096 --ray_chunks 32" ;;
+    w8192) echo "--worlds 8192 --ray_chunks 64" ;;  # one pass of 4800 rays x 4096 worlds x 40 geoms wanted 8.8 GB
+    w*) echo "--worlds ${1#w}" ;;
+  esac
 }
-# The first job times (and measures C MuJoCo on all cores) only once the others are compiled.
-bench w256 --worlds 256 --wait_for "$out"/{w1024,w4096,w8192,five,tf32}.compiled &
-bench w1024 --worlds 1024 --wait_for "$out/w256.done" &
-# More ray passes at more worlds: one pass over 4800 rays x 4096 worlds x 40 geoms wanted 8.8 GB.
-bench w4096 --worlds 4096 --ray_chunks 32 --wait_for "$out/w1024.done" &
-bench w8192 --worlds 8192 --ray_chunks 64 --wait_for "$out/w4096.done" &
-bench five --worlds 4096 --ray_chunks 32 --object_set brown_brick,sprite_can,spoon,banana,clamp --wait_for "$out/w8192.done" &
-bench tf32 --worlds 4096 --ray_chunks 32 --precision tensorfloat32 --wait_for "$out/five.done" &
+first=1; prev=""
+for name in $rows; do
+  if [ $first = 1 ]; then  # the first row times (and measures C MuJoCo) once all are compiled
+    wait_args=$(for r in $rows; do [ "$r" = "$name" ] || printf '%s ' "$marks/$r.compiled"; done)
+    first=0
+  else
+    wait_args="$marks/$prev.done"
+  fi
+  (
+    # shellcheck disable=SC2086
+    timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/bench_clutter.py $(args_of "$name") --out "$out/sweep/$name.json" \
+      --compiled_marker "$marks/$name.compiled" --wait_for $wait_args --wait_timeout_s 560 2>&1 \
+      | quiet_xla > "$out/sweep/$name.log"
+    touch "$marks/$name.compiled" "$marks/$name.done"  # also when it failed: the others must not wait for it
+  ) &
+  prev=$name
+done
 wait
-python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/bench_planner.txt"
-tail -16 "$out/bench_planner.txt"
-for name in w256 w1024 w4096 w8192 five tf32; do echo "== $name"; tail -4 "$out/$name.log"; done
+for name in $rows; do echo "== $name"; tail -4 "$out/sweep/$name.log"; done >> "$out/summary.txt"
+tar czf "$out/sweep.tgz" -C "$out" sweep && rm -rf "${out:?}/sweep"
+cat "$out/summary.txt"
