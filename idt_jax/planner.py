@@ -554,16 +554,30 @@ class _LabelStats:
 
 
 def _label_stats(depth, labels, max_label) -> _LabelStats:
-    """:class:`_LabelStats` of labels 1..max_label, leading axis ``max_label``, in one pass
-    over the image (two scatter-adds; per-label full-image reductions would read it once per
-    label). Labels outside 1..max_label are ignored."""
+    """:class:`_LabelStats` of labels 1..max_label (leading axis ``max_label``); labels
+    outside 1..max_label are ignored.
+
+    Two implementations with the same result, picked by the backend: on a CPU two
+    scatter-adds, one pass over the image (per-label reductions read it once per label:
+    3.7x slower at 640 x 480 with 5 labels); elsewhere per-label masked reductions (on a GPU
+    a scatter-add whose pixels mostly hit the same few bins serialises on atomics: pca's
+    whole plan ran 6x slower so on an H100)."""
+    return jax.lax.platform_dependent(
+        depth,
+        labels,
+        cpu=lambda d, l: _label_stats_one_pass(d, l, max_label),
+        default=lambda d, l: _label_stats_per_label(d, l, max_label),
+    )
+
+
+def _label_stats_one_pass(depth, labels, max_label) -> _LabelStats:
     h, w = labels.shape
-    lab = jnp.where((labels >= 1) & (labels <= max_label), labels, 0)
     ok = tiles_lib.valid_depth(depth)
+    lab = jnp.where((labels >= 1) & (labels <= max_label), labels, 0)
     rows = jnp.broadcast_to(jnp.arange(h)[:, None], (h, w))
     cols = jnp.broadcast_to(jnp.arange(w)[None, :], (h, w))
-    row_values = jnp.stack([jnp.ones((h, w), jnp.float32), ok.astype(jnp.float32), jnp.where(ok, depth, 0.0)], -1)
-    by_row = jax.ops.segment_sum(row_values.reshape(-1, 3), (lab * h + rows).reshape(-1), num_segments=(max_label + 1) * h)
+    values = jnp.stack([jnp.ones((h, w), jnp.float32), ok.astype(jnp.float32), jnp.where(ok, depth, 0.0)], -1)
+    by_row = jax.ops.segment_sum(values.reshape(-1, 3), (lab * h + rows).reshape(-1), num_segments=(max_label + 1) * h)
     by_row = by_row.reshape(max_label + 1, h, 3)[1:]
     by_col = jax.ops.segment_sum(jnp.ones(h * w, jnp.int32), (lab * w + cols).reshape(-1), num_segments=(max_label + 1) * w)
     return _LabelStats(
@@ -571,6 +585,17 @@ def _label_stats(depth, labels, max_label) -> _LabelStats:
         per_col=by_col.reshape(max_label + 1, w)[1:],
         with_depth=jnp.round(jnp.sum(by_row[..., 1], -1)).astype(jnp.int32),
         depth_sum=jnp.sum(by_row[..., 2], -1),
+    )
+
+
+def _label_stats_per_label(depth, labels, max_label) -> _LabelStats:
+    mine = labels[None] == jnp.arange(1, max_label + 1)[:, None, None]  # (K, H, W)
+    with_depth = mine & tiles_lib.valid_depth(depth)[None]
+    return _LabelStats(
+        per_row=jnp.sum(mine, axis=2, dtype=jnp.int32),
+        per_col=jnp.sum(mine, axis=1, dtype=jnp.int32),
+        with_depth=jnp.sum(with_depth, axis=(1, 2), dtype=jnp.int32),
+        depth_sum=jnp.sum(jnp.where(with_depth, depth[None], 0.0), axis=(1, 2)),
     )
 
 

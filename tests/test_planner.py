@@ -355,6 +355,26 @@ def test_large_objects_are_sampled_sparser_with_the_same_grasp():
         assert angle_diff_deg(math.degrees(sparse.angle[0]), math.degrees(dense.angle[0])) < 3.0
 
 
+@pytest.mark.parametrize("impl", ["one_pass", "per_label"])
+def test_label_statistics_match_numpy(impl):
+    """Both backends' whole-image statistics per label (CPU: scatter-adds; GPU: per-label
+    reductions) against NumPy, with labels outside 1..K and holes (0 and NaN)."""
+    rng = np.random.default_rng(0)
+    labels = rng.integers(-1, 8, (48, 64)).astype(np.int32)
+    depth = rng.uniform(0.3, 1.0, (48, 64)).astype(np.float32)
+    depth[rng.random((48, 64)) < 0.1] = 0.0
+    depth[rng.random((48, 64)) < 0.1] = np.nan
+    fn = {"one_pass": planner._label_stats_one_pass, "per_label": planner._label_stats_per_label}[impl]
+    stats = jax.jit(fn, static_argnums=2)(jnp.asarray(depth), jnp.asarray(labels), 5)
+    ok = np.isfinite(depth) & (depth > 0)
+    for k in range(5):
+        mine = labels == k + 1
+        np.testing.assert_array_equal(np.asarray(stats.per_row[k]), mine.sum(1))
+        np.testing.assert_array_equal(np.asarray(stats.per_col[k]), mine.sum(0))
+        assert int(stats.with_depth[k]) == (mine & ok).sum()
+        assert float(stats.depth_sum[k]) == pytest.approx(float(depth[mine & ok].sum()), rel=1e-5)
+
+
 def test_object_larger_than_the_widest_window_is_reported():
     mask = rectangle(320, 240, 30, 100, 0)
     one_stride = PlannerConfig(window_px=64, max_stride=1)
