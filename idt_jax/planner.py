@@ -458,12 +458,13 @@ def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
     return jnp.where(edge, edge_discount, 1.0) * (d_env - d_obj)
 
 
-def _ring_stats(tile: tiles_lib.Tile, layout):
-    """Mean ring depth over valid ring areas (d_env) and the object-area depth (d_obj)."""
+def _ring_stats(area_depth, valid, layout):
+    """Mean ring depth over valid ring areas (d_env) and the object-area depth (d_obj), from
+    a tile's (..., A) filled area depths and validity."""
     ring = jnp.asarray(layout.ring_area)
-    rv = tile.valid[ring]
-    d_env = jnp.sum(jnp.where(rv, tile.area_depth[ring], 0.0)) / jnp.maximum(jnp.sum(rv), 1)
-    return d_env, tile.area_depth[layout.object_area]
+    rv = valid[..., ring]
+    d_env = jnp.sum(jnp.where(rv, area_depth[..., ring], 0.0), -1) / jnp.maximum(jnp.sum(rv, -1), 1)
+    return d_env, area_depth[..., layout.object_area]
 
 
 def _free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
@@ -676,7 +677,7 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
         tile = jax.tree.map(lambda a: a[0], tiles_lib.tile_from_means(mean, count, layout))
         angle_obj = gpem.predict_angle(model, tile.image[None])[0]
         center, rot = area.center, jnp.float32(0.0)
-        d_env, d_obj = _ring_stats(tile, layout)
+        d_env, d_obj = _ring_stats(tile.area_depth, tile.valid, layout)
         quality, tile_reference = d_env - d_obj, tile.reference
         free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
     else:  # idt
@@ -690,9 +691,8 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
         window_frame = tiles_lib.grid_frame(centroid, phi, (cols[0], rows[0]), pixel)
         mean, count = tiles_lib.shared_frame_area_means(d_w, window_frame, centers_xy, halves, margin_px, layout)
         # GQ needs only the area depths; the tile image and GPEM only for the winner.
-        _, filled, reference = tiles_lib.normalise_areas(mean, count > 0, layout)
-        all_areas = tiles_lib.Tile(image=jnp.zeros(len(mean)), area_depth=filled, valid=count > 0, reference=reference)
-        d_env, d_obj = jax.vmap(lambda t: _ring_stats(t, layout))(all_areas)
+        _, filled, _ = tiles_lib.normalise_areas(mean, count > 0, layout)
+        d_env, d_obj = _ring_stats(filled, count > 0, layout)
         gq = d_env - d_obj
         c_gq = grasp_quality(d_env[1:], d_obj[1:], c_band, s, config.edge_discount)
         c_gq = jnp.where(c_valid & jnp.isfinite(c_gq), c_gq, -jnp.inf)
