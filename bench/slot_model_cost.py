@@ -8,7 +8,10 @@
 C is what an env with per-world object shapes (batched model fields) would simulate;
 ``--iterations 4`` adds A and C with 4 Newton iterations instead of 6.
 Measured 2026-12-13 on the 2-core dev machine, twice, nothing else running: A 1.39, B 0.77,
-C 0.90-0.92 ms (a first run beside the test suite gave C 1.87: time it on an idle machine).
+C 0.90-0.92 ms (a first run beside the test suite gave C 1.87: time it on an idle machine);
+a third run (session 6): A 1.405, B 0.774, C 0.930 ms, and with 4 Newton iterations A 1.403,
+C 0.893: the solver stops at its tolerance in fewer than 4 iterations most steps, so fewer
+iterations save little.
 
     python bench/slot_model_cost.py                    # CPU, one world
     python bench/slot_model_cost.py --worlds 4096      # GPU: steps/s of 4096 different scenes
