@@ -130,7 +130,8 @@ def test_parked_objects_touch_nothing_and_the_scene_keeps_its_contacts(dense_env
         mujoco.mj_forward(m, d)
         reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
         assert reference, "a settled scene rests on the table"
-        assert reference <= {tuple(sorted(p)) for p in kept}, reference - {tuple(sorted(p)) for p in kept}
+        kept_pairs = {tuple(sorted(p)) for p in kept}
+        assert reference <= kept_pairs, reference - kept_pairs
 
 
 def test_full_cycle_success_removes_the_object(cycle_results):

@@ -70,6 +70,16 @@ def scene(mask, obstacles=None, table=TABLE):
     return depth
 
 
+def segmented_scene(masks):
+    """Depth (every object TOP on the TABLE) and segmentation (mask i has id i + 1)."""
+    seg = np.zeros((H, W), np.int32)
+    for i, m in enumerate(masks):
+        seg[m] = i + 1
+    depth = np.full((H, W), TABLE, np.float32)
+    depth[seg > 0] = TOP
+    return depth, seg
+
+
 def reference_geometry(mask):
     """NumPy reference: PCA major axis (image angle, degrees) and r_f (percent)."""
     v, u = np.nonzero(mask)
@@ -262,12 +272,8 @@ def test_wide_along_model_angle_falls_back_to_a_free_direction():
 
 
 def test_plan_scene_matches_single_object_planning():
-    seg = np.zeros((H, W), np.int32)
     masks = [rectangle(150, 140, 30, 90, 20), disc(460, 150, 28), c_shape(320, 340, 130, 22, 0)]
-    for i, m in enumerate(masks):
-        seg[m] = i + 1
-    depth = np.full((H, W), TABLE, np.float32)
-    depth[seg > 0] = TOP
+    depth, seg = segmented_scene(masks)
     grasps = planner.plan_scene(depth, seg, method="idt", max_objects=4)
     assert grasps.u.shape == (4,)
     assert list(np.asarray(grasps.valid)) == [True, True, True, False]
@@ -283,12 +289,8 @@ def test_plan_scene_matches_single_object_planning():
 def test_downsampled_planning_agrees_with_full_resolution():
     """downsample=2 plans on every 2nd pixel and returns full-resolution pixels: the same
     objects valid, centres within a small pixel, metric widths within 3 mm."""
-    seg = np.zeros((H, W), np.int32)
     masks = [rectangle(150, 140, 30, 90, 20), rectangle(470, 160, 36, 60, -35), banana(320, 330, 90, 24, 120, 10)]
-    for i, m in enumerate(masks):
-        seg[m] = i + 1
-    depth = np.full((H, W), TABLE, np.float32)
-    depth[seg > 0] = TOP
+    depth, seg = segmented_scene(masks)
     for method in ("pca", "idt"):
         full = planner.plan_scene(depth, seg, method=method, max_objects=3)
         half = planner.plan_scene(depth, seg, method=method, max_objects=3, downsample=2)
@@ -333,12 +335,8 @@ def test_for_camera_scales_pixel_quantities():
 def test_large_objects_are_sampled_sparser_with_the_same_grasp():
     """Objects larger than the 128-sample window are planned on every 2nd (4th) pixel: the
     same grasps as planning them on every pixel of a window twice as wide."""
-    seg = np.zeros((H, W), np.int32)
     masks = [rectangle(170, 150, 40, 180, 20), banana(250, 300, 110, 26, 110, 10), c_shape(520, 330, 150, 24, -15)]
-    for i, m in enumerate(masks):
-        seg[m] = i + 1
-    depth = np.full((H, W), TABLE, np.float32)
-    depth[seg > 0] = TOP
+    depth, seg = segmented_scene(masks)
     every_pixel = PlannerConfig(window_px=256)
     for method in ("pca", "maf", "idt"):
         sparse = planner.plan_scene(depth, seg, method=method, max_objects=3)
