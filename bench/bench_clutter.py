@@ -55,10 +55,13 @@ def wait_for(paths, timeout_s):
     return time.perf_counter() - t
 
 
-def c_mujoco_steps_per_s(env, data, n_steps=5000):
-    """C MuJoCo steps/s from world 0 of the batched mjx.Data ``data``."""
-    specs = [objects.OBJECTS[o] for o in env.object_names]
+def c_mujoco_steps_per_s(env, states, n_steps=5000):
+    """C MuJoCo steps/s from world 0 of the batched ``states``, in a model of just that
+    world's objects as fixed bodies (what one would simulate in C MuJoCo: no slot template,
+    no spare geoms; the same bodies, joints and qpos layout as the env's model)."""
+    specs = [objects.OBJECTS[env.object_names[int(o)]] for o in np.asarray(states.slot_object[0])]
     xml = scene.scene_xml(specs, scene.PhysicsOptions(**env.config.physics.to_dict()))
+    data = states.data
     qpos, ctrl, xfrc = (np.asarray(x[0]) for x in (data.qpos, data.ctrl, data.xfrc_applied))
     return c_mujoco.steps_per_s(xml, qpos, ctrl, n_steps, xfrc=xfrc)
 
@@ -74,7 +77,7 @@ def main():
     p.add_argument("--wait_timeout_s", type=float, default=600.0)
     p.add_argument("--out", default="")
     p.add_argument("--precision", default=numerics.PRECISION, help="matmul precision of geometry and physics (e.g. tensorfloat32)")
-    p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names (the model holds all of them)")
+    p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names")
     a = p.parse_args()
     numerics.PRECISION = a.precision  # read when the env's functions are traced
     object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
@@ -108,7 +111,7 @@ def main():
         waited = wait_for(a.wait_for, a.wait_timeout_s)
         t_reset, states = timed(reset, keys, repeats=1)
         if c_rate is None:
-            c_rate, cores = c_mujoco_steps_per_s(env, states.data)
+            c_rate, cores = c_mujoco_steps_per_s(env, states)
             print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores", flush=True)
         t_obs, (depth, seg) = timed(observe, states)
         t_plan, grasps = timed(plan, depth, seg)

@@ -1,28 +1,29 @@
 #!/usr/bin/env bash
 # One GPU call: bench_planner.py first, then bench_clutter.py rows side by side: each
 # process compiles at once (16 CPU cores) and times only after the row before it is done
-# (--wait_for), so no two timings share the card. Rows (ROWS, default "w256 w1024 w4096
-# w8192 five"): wN = N worlds of exp2 scenes; five = 4096 worlds of a model holding only 5
-# objects (what the parked objects' degrees of freedom cost); tf32 = 4096 worlds with TF32
-# matmuls. Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
+# (--wait_for), so no two timings share the card. Rows (ROWS, default "w1024 w4096
+# w8192"): wN = N worlds of exp2 scenes; tf32 = 4096 worlds with TF32 matmuls; base_<row> =
+# that row run from the checkout in BASELINE (an older commit, e.g. `git archive ed557df | tar
+# x -C baseline`), the same-run reference for a change. Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
 # returns at most 8 files; the markers live in a temporary folder).
-#   [ROWS="w8192 five"] bash bench/gpu_clutter_sweep.sh OUT_DIR
+#   [ROWS="w4096 w8192"] [MEM_FRACTION=0.45] bash bench/gpu_clutter_sweep.sh OUT_DIR
 set -u
 . "$(dirname "$0")/gpu_lib.sh"
 out=${1:?output folder}
-rows=${ROWS:-w256 w1024 w4096 w8192 five}
+rows=${ROWS:-w1024 w4096 w8192}
 mkdir -p "$out/sweep"
 marks=$(mktemp -d)
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 # Several processes share the card: cap each (on 2026-12-13 two rows died out of memory while
-# the others held what their compilation's autotuning had grown to).
-export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-0.15}
+# the others held what their compilation's autotuning had grown to). Default: an equal share
+# of 90% (at 0.15 an 8192-world row ran out of an H100's 80 GB; 0.45 with two rows did not).
+n_rows=$(echo $rows | wc -w)
+export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-$(awk -v n="$n_rows" 'BEGIN { printf "%.2f", 0.9 / (n > 0 ? n : 1) }')}
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/summary.txt"
 python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
 tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
 args_of() {
-  case $1 in
-    five) echo "--worlds 4096 --ray_chunks 32 --object_set brown_brick,sprite_can,spoon,banana,clamp" ;;
+  case ${1#base_} in
     tf32) echo "--worlds 4096 --ray_chunks 32 --precision tensorfloat32" ;;
     w4096) echo "--worlds 4096 --ray_chunks 32" ;;
     w8192) echo "--worlds 8192 --ray_chunks 64" ;;  # one pass of 4800 rays x 4096 worlds x 40 geoms wanted 8.8 GB
@@ -37,10 +38,12 @@ for name in $rows; do
   else
     wait_args="$marks/$prev.done"
   fi
+  src=.; [ "${name#base_}" != "$name" ] && src=${BASELINE:?base_ rows need BASELINE}
   (
+    cd "$src" || exit
     # shellcheck disable=SC2086
-    timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/bench_clutter.py $(args_of "$name") --out "$out/sweep/$name.json" \
-      --compiled_marker "$marks/$name.compiled" --wait_for $wait_args --wait_timeout_s 560 2>&1 \
+    PYTHONPATH="$PWD:${PYTHONPATH:-}" timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/bench_clutter.py $(args_of "$name") \
+      --out "$out/sweep/$name.json" --compiled_marker "$marks/$name.compiled" --wait_for $wait_args --wait_timeout_s 560 2>&1 \
       | quiet_xla > "$out/sweep/$name.log"
     touch "$marks/$name.compiled" "$marks/$name.done"  # also when it failed: the others must not wait for it
   ) &

@@ -11,6 +11,13 @@ Segmentation ids are **slots**: 1..num_objects in the order the objects were pla
 (0 = table); ``state.slot_object[slot - 1]`` is the object's index in ``env.object_names``.
 A success parks the object outside the workspace, so the next observation no longer shows it.
 
+The model holds ``num_objects`` object slots, not every object of the set: each slot is a
+free body with a fixed template of geoms (``objects.SLOT_TEMPLATE``), and each world gives
+its slots the shapes, masses and inertias of the objects it drew (batched model fields,
+:meth:`ClutterEnv.world_model`). Why: MJX's dense dynamics pays for every degree of freedom
+in every world; a model with all 14 objects of exp2 (9 of them parked) has nv 92 against
+38, and stepped about half as fast.
+
 Scene sampling (``reset``): ``num_objects`` distinct objects of the set, placed one after
 another, each touching the pack at a gap drawn from ``gap_m`` (default 2-8 mm, narrower than
 a 9 mm finger pad) next to an object already placed, at a random yaw; the candidate closest
@@ -101,8 +108,17 @@ class ClutterEnv:
         specs = [objects.OBJECTS[n] for n in self.object_names]
         physics = scene.PhysicsOptions(**c.physics.to_dict())
         self.schedule = ge.GraspSchedule(**c.schedule.to_dict())
-        self.model, self.handles = scene.compile_scene(specs, physics)
+        n_slots = int(c.num_objects)
+        slotted = [objects.slotted(s) for s in specs]
+        # The template model: slot i holds object i (mod the set) until a world says otherwise.
+        self.model, self.handles = scene.compile_scene(
+            [slotted[i % len(specs)] for i in range(n_slots)], physics, [f"slot{i + 1}" for i in range(n_slots)]
+        )
         self.mx = mjx.put_model(self.model)
+        self._shapes = {k: jnp.asarray(v) for k, v in scene.slot_shapes(slotted).items()}
+        n_template = len(objects.SLOT_TEMPLATE)
+        self._slot_geoms = np.asarray(self.model.body_geomadr)[list(self.handles.object_body)][:, None] + np.arange(n_template)
+        self._slot_dofs = np.asarray(self.handles.object_dof)[:, None] + np.arange(6)
         self._execute = ge.make_grasp_executor(self.mx, self.handles, self.schedule)
         self.intrinsics = camera_lib.Intrinsics().scaled(c.image_width, c.image_height)
         self.T_world_camera = camera_lib.look_down_extrinsics(jnp.array([0.0, 0.0, c.camera_height_m]))
@@ -114,9 +130,12 @@ class ClutterEnv:
         self._disc_ok = jnp.asarray(np.stack([np.arange(m) < len(x) for x in discs]))
         self._geom_body = jnp.asarray(self.handles.geom_body)
         self._object_body = jnp.asarray(self.handles.object_body)
-        self._weights = jnp.asarray(scene.object_weights(self.model, self.handles))
+        # Each object's weight (N), for holding a parked slot up.
+        self._weights = self._shapes["body_mass"] * float(np.linalg.norm(self.model.opt.gravity))
         d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
-        self._d0 = scene.hold_parked(d0, self.handles, self._weights, np.ones(len(self.object_names), bool))
+        self._d0 = scene.hold_parked(
+            d0, self.handles, jnp.asarray(scene.object_weights(self.model, self.handles)), np.ones(n_slots, bool)
+        )
         self._rays = self._camera_rays()
 
     # ------------------------------------------------------------------ config checks
@@ -151,6 +170,32 @@ class ClutterEnv:
         figures were measured so."""
         overrides.setdefault("window_px", 256)
         return planner_lib.PlannerConfig(**overrides).for_camera(self.intrinsics)
+
+    # ------------------------------------------------------------------ per-world model
+    def world_model(self, slot_object) -> mjx.Model:
+        """The MJX model of a world whose slots hold ``slot_object`` ((num_objects,) int32
+        indices into ``object_names``): the template model with each slot's geom, body
+        and dof fields (``scene.SLOT_*_FIELDS``) set to its object's. Call it inside the
+        per-world (vmapped) function: the result's replaced fields are then batched."""
+        mx, slots = self.mx, jnp.asarray(slot_object, jnp.int32)
+        new = {k: mx.__getattribute__(k).at[self._slot_geoms].set(self._shapes[k][slots]) for k in scene.SLOT_GEOM_FIELDS}
+        bodies = np.asarray(self.handles.object_body)
+        new.update({k: mx.__getattribute__(k).at[bodies].set(self._shapes[k][slots]) for k in scene.SLOT_BODY_FIELDS})
+        new.update({k: mx.__getattribute__(k).at[self._slot_dofs].set(self._shapes[k][slots]) for k in scene.SLOT_DOF_FIELDS})
+        # The world body's subtree holds every body.
+        new["body_subtreemass"] = new["body_subtreemass"].at[0].set(jnp.sum(new["body_mass"]))
+        return mx.tree_replace(new)
+
+    def mj_model(self, slot_object) -> mujoco.MjModel:
+        """A C MuJoCo model of a world whose slots hold ``slot_object`` (NumPy): the slot
+        model compiled with those objects' shapes, so its bodies and geom ids are
+        :meth:`world_model`'s (compiled, not copied: C MuJoCo's collision also needs each
+        body's bounding-volume tree, which MJX does not use). For rendering and for checking
+        MJX against C MuJoCo."""
+        specs = [objects.slotted(objects.OBJECTS[self.object_names[int(o)]]) for o in np.asarray(slot_object)]
+        names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in self.handles.object_body]
+        model, _ = scene.compile_scene(specs, scene.PhysicsOptions(**self.config.physics.to_dict()), names)
+        return model
 
     # ------------------------------------------------------------------ reset
     def _placed_discs(self, obj, x, y, yaw):
@@ -246,14 +291,15 @@ class ClutterEnv:
             placed_ok = placed_ok.at[i].set(ok)
         return slot_object, poses, all_ok
 
-    def _object_qpos(self, qpos, obj, x, y, z, yaw):
-        a = jnp.asarray(self.handles.object_qpos)[obj]
+    def _object_qpos(self, qpos, slot, x, y, z, yaw):
+        """qpos with slot ``slot`` (0-based) at (x, y, z) and turned ``yaw`` about z."""
+        a = jnp.asarray(self.handles.object_qpos)[slot]
         value = jnp.stack([x, y, z, jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
         return jax.lax.dynamic_update_slice(qpos, value.astype(qpos.dtype), (a,))
 
-    def _settle(self, d, seconds):
+    def _settle(self, model, d, seconds):
         n = max(1, int(round(seconds / float(self.model.opt.timestep))))
-        return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(self.mx, dd), d)
+        return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(model, dd), d)
 
     @full_precision
     def reset(self, key, object_mask=None) -> State:
@@ -267,10 +313,10 @@ class ClutterEnv:
         d0 = jax.lax.optimization_barrier(self._d0)
         qpos = d0.qpos
         for i in range(int(self.config.num_objects)):
-            qpos = self._object_qpos(qpos, slot_object[i], poses[i, 0], poses[i, 1], 0.0005, poses[i, 2])
-        parked = ~jnp.any(jnp.arange(len(self.object_names))[:, None] == slot_object[None, :], axis=1)
-        d0 = scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights, parked)
-        d = self._settle(d0, self.config.settle_s)
+            qpos = self._object_qpos(qpos, i, poses[i, 0], poses[i, 1], 0.0005, poses[i, 2])
+        none_parked = jnp.zeros(int(self.config.num_objects), bool)
+        d0 = scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights[slot_object], none_parked)
+        d = self._settle(self.world_model(slot_object), d0, self.config.settle_s)
         state = State(
             data=d,
             slot_object=slot_object,
@@ -281,9 +327,33 @@ class ClutterEnv:
         )
         return state.replace(present=self._present(state))
 
+    @full_precision
+    def arrange(self, slot_object, poses) -> State:
+        """A hand-made scene: slot i holds object ``slot_object[i]`` (index into
+        ``object_names``) standing on the table at ``poses[i]`` = (x, y, yaw) (metres,
+        radians). Not settled (kinematics only); the arm at home. Jit-able."""
+        slot_object = jnp.asarray(slot_object, jnp.int32)
+        poses = jnp.asarray(poses, jnp.float32)
+        d0 = jax.lax.optimization_barrier(self._d0)
+        qpos = d0.qpos
+        for i in range(int(self.config.num_objects)):
+            qpos = self._object_qpos(qpos, i, poses[i, 0], poses[i, 1], jnp.float32(0.0), poses[i, 2])
+        none_parked = jnp.zeros(int(self.config.num_objects), bool)
+        d = scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights[slot_object], none_parked)
+        d = scene.forward(self.world_model(slot_object), d)
+        state = State(
+            data=d,
+            slot_object=slot_object,
+            present=jnp.ones(int(self.config.num_objects), bool),
+            placement_ok=jnp.array(True),
+            key=jax.random.PRNGKey(0),
+            attempts=jnp.int32(0),
+        )
+        return state.replace(present=self._present(state))
+
     def _present(self, state):
         hx, hy = self.config.workspace_half_extent_m
-        pos = state.data.xpos[self._object_body[state.slot_object]]
+        pos = state.data.xpos[self._object_body]
         return (jnp.abs(pos[:, 0]) < hx + 0.1) & (jnp.abs(pos[:, 1]) < hy + 0.1) & (pos[:, 2] > -0.05) & (pos[:, 2] < 0.3)
 
     # ------------------------------------------------------------------ camera
@@ -297,7 +367,7 @@ class ClutterEnv:
 
     def _slot_of_geom(self, state, geom):
         body = self._geom_body[jnp.maximum(geom, 0)]
-        match = (body[..., None] == self._object_body[state.slot_object]) & state.present
+        match = (body[..., None] == self._object_body) & state.present
         slot = jnp.argmax(match, -1) + 1
         return jnp.where((geom >= 0) & jnp.any(match, -1), slot, 0).astype(jnp.int32)
 
@@ -309,7 +379,8 @@ class ClutterEnv:
         would hold tens of GB of intermediates."""
         origin = self.T_world_camera[:3, 3]
         groups = tuple(int(g in (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)) for g in range(6))
-        cast = jax.vmap(lambda v: mjx.ray(self.mx, state.data, origin, v, geomgroup=groups))
+        model = self.world_model(state.slot_object)
+        cast = jax.vmap(lambda v: mjx.ray(model, state.data, origin, v, geomgroup=groups))
         if chunks <= 1 or dirs.shape[0] % chunks:
             return cast(dirs)
         dist, geom = jax.lax.map(cast, dirs.reshape(chunks, -1, 3))
@@ -357,23 +428,26 @@ class ClutterEnv:
             target_slot = self.slot_at_pixel(state, grasp.u, grasp.v)
         target_slot = jnp.asarray(target_slot, jnp.int32)
         has_target = (target_slot > 0) & state.present[jnp.maximum(target_slot - 1, 0)]
-        target_obj = state.slot_object[jnp.maximum(target_slot - 1, 0)]
+        target = jnp.maximum(target_slot - 1, 0)  # 0-based slot
+        target_obj = state.slot_object[target]
         command = self.grasp_command(grasp)
-        d_after, info = self._execute(state.data, command, target_obj)
+        model = self.world_model(state.slot_object)
+        d_after, info = self._execute(state.data, command, target, model=model)
         attempted = grasp.valid
         d = jax.tree_util.tree_map(lambda a, b: jnp.where(attempted, a, b), d_after, state.data)
         success = attempted & has_target & info.success
         # The attempt is over: the arm goes home open; a grasped target leaves the scene.
         d = ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2)
-        park = jnp.asarray([scene.parking_position(i) for i in range(len(self.object_names))], jnp.float32)
-        parked = self._object_qpos(d.qpos, target_obj, park[target_obj, 0], park[target_obj, 1], park[target_obj, 2], jnp.float32(0.0))
-        dof = jnp.asarray(self.handles.object_dof)[target_obj]
+        n_slots = state.present.shape[0]
+        park = jnp.asarray([scene.parking_position(i) for i in range(n_slots)], jnp.float32)
+        parked = self._object_qpos(d.qpos, target, park[target, 0], park[target, 1], park[target, 2], jnp.float32(0.0))
+        dof = jnp.asarray(self.handles.object_dof)[target]
         parked_vel = jax.lax.dynamic_update_slice(d.qvel, jnp.zeros(6, d.qvel.dtype), (dof,))
         d = d.replace(qpos=jnp.where(success, parked, d.qpos), qvel=jnp.where(success, parked_vel, d.qvel))
-        held = (d.xfrc_applied[self._object_body, 2] > 0) | (success & (jnp.arange(len(self.object_names)) == target_obj))
-        d = scene.hold_parked(d, self.handles, self._weights, held)
+        held = (d.xfrc_applied[self._object_body, 2] > 0) | (success & (jnp.arange(n_slots) == target))
+        d = scene.hold_parked(d, self.handles, self._weights[state.slot_object], held)
         d = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(attempted, a, b), self._settle(d, self.config.after_attempt_settle_s), d
+            lambda a, b: jnp.where(attempted, a, b), self._settle(model, d, self.config.after_attempt_settle_s), d
         )
         # MJX occasionally returns NaN mid-attempt (seen once in ~50 attempts on the CPU, a
         # pad resting on clutter after a protective stop). Such an attempt is undone and
@@ -393,7 +467,7 @@ class ClutterEnv:
         body = info.blocked_by
         is_object = jnp.any(body == self._object_body)
         blocked_by = jnp.select(
-            [body < 0, body == 0, body == self._object_body[target_obj], is_object],
+            [body < 0, body == 0, body == self._object_body[target], is_object],
             [0, 1, 2, 3],
             4,
         )

@@ -171,9 +171,12 @@ def _site_yaw(d, site):
 def make_grasp_executor(
     mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule(), record: bool = False
 ):
-    """-> ``execute(d, command, target) -> (d, GraspInfo)``; pure, jit- and vmap-able.
+    """-> ``execute(d, command, target, model=None) -> (d, GraspInfo)``; pure, jit- and
+    vmap-able.
 
     ``target`` is the index (into ``handles.object_body``) of the object the grasp is for.
+    ``model``: the world's own mjx.Model where worlds differ in model fields (the clutter
+    env's object slots); default ``mx``. Timing comes from ``mx`` either way.
     """
     dt = float(mx.opt.timestep) * schedule.control_substeps
     ends = schedule.phase_ends()
@@ -205,7 +208,8 @@ def make_grasp_executor(
         return 0.5 - 0.5 * jnp.cos(jnp.pi * s)
 
     @full_precision
-    def execute(d: mjx.Data, command: GraspCommand, target):
+    def execute(d: mjx.Data, command: GraspCommand, target, model=None):
+        m = mx if model is None else model
         x, y, z, yaw = command.x, command.y, command.z, command.yaw
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
         z_pre = z + schedule.approach_height_m
@@ -213,7 +217,7 @@ def make_grasp_executor(
         q_pre, reachable = waypoints_ik(x, y, z, yaw, schedule)
         body = object_body[target]
         target_z0 = d.qpos[object_qpos[target] + 2]
-        d_start = scene.forward(mx, place_arm(d, handles, q_pre, half_open))
+        d_start = scene.forward(m, place_arm(d, handles, q_pre, half_open))
 
         def control_step(carry, k):
             d, q_cmd, blocked, z_stop, held_after_close, blocked_by = carry
@@ -241,7 +245,7 @@ def make_grasp_executor(
             q_new, ok = topdown_ik(x, y, z_cmd, yaw, q_cmd)
             q_cmd = jnp.where(ok, q_new, q_cmd)
             d = d.replace(ctrl=d.ctrl.at[:6].set(q_cmd).at[handles.gripper_actuator].set(grip))
-            d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(mx, dd), d)
+            d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(m, dd), d)
             holding = held(d, body)
             held_after_close = jnp.where(k == k_closed, holding, held_after_close)
             return (d, q_cmd, blocked, z_stop, held_after_close, blocked_by), (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd) if record else None

@@ -44,9 +44,14 @@ class Geom:
     # gripper). For geoms whose every table contact another geom of the object already
     # makes: fewer contacts, same physics (see _can).
     table_contact: bool = True
+    # A placeholder of the slot template (see :func:`slotted`): massless, 1 mm, hidden
+    # inside the object's first geom.
+    spare: bool = False
 
     @property
     def volume(self) -> float:
+        if self.spare:
+            return 0.0  # massless: object_mjcf shares the mass by volume
         if self.kind == "box":
             return 8 * math.prod(self.size)
         if self.kind == "sphere":
@@ -244,6 +249,48 @@ def resolve_object_set(names) -> tuple:
     if not names:
         raise ValueError("object list is empty")
     return names
+
+
+# Every clutter-env world simulates the same model: ``num_objects`` object *slots*, each a free
+# body with this fixed list of geoms (kind, touches the table). A world gives each slot the
+# shapes of the object it holds (batched model fields, see envs/clutter.py); geoms an object
+# does not use become spares. The list is the smallest that holds every object of Table 3:
+# the cans' four boxes (two of them off the table, see _can), the clamp's three table boxes,
+# the duckie's and the dumbbell's two spheres, the banana's three capsules.
+SLOT_TEMPLATE = (
+    ("box", True), ("box", True), ("box", True), ("box", False), ("box", False),
+    ("sphere", True), ("sphere", True),
+    ("capsule", True), ("capsule", True), ("capsule", True),
+)
+_SPARE_SIZE = {"box": (0.001, 0.001, 0.001), "sphere": (0.001,), "capsule": (0.001, 0.001)}
+
+
+def slotted(spec: ObjectSpec, template=SLOT_TEMPLATE) -> ObjectSpec:
+    """``spec`` with its geoms laid out on the slot template, in the template's order.
+
+    A geom takes the first free template entry of its kind whose table flag matches (a geom
+    that skips the table may take a table entry: same physics, more contacts); unused entries
+    become spares, 1 mm and massless, at the centre of the object's first geom, where they
+    touch nothing another object does not touch first and no ray sees them. The footprint is
+    kept from the original geoms. Raises ValueError if the object does not fit the template.
+    """
+    free = list(range(len(template)))
+    assigned = {}
+    # Geoms that must touch the table first, so that the off-table ones cannot take their entries.
+    for gi in sorted(range(len(spec.geoms)), key=lambda i: not spec.geoms[i].table_contact):
+        g = spec.geoms[gi]
+        fits = [t for t in free if template[t][0] == g.kind and (template[t][1] or not g.table_contact)]
+        # An off-table geom prefers an off-table entry.
+        fits.sort(key=lambda t: template[t][1] != g.table_contact)
+        if not fits:
+            raise ValueError(f"object {spec.name!r} does not fit the slot template {template}: no free {g.kind} entry")
+        assigned[fits[0]] = dataclasses.replace(g, table_contact=template[fits[0]][1])
+        free.remove(fits[0])
+    inside = spec.geoms[0].pos
+    geoms = tuple(
+        assigned.get(t, Geom(kind, _SPARE_SIZE[kind], inside, 0.0, table, spare=True)) for t, (kind, table) in enumerate(template)
+    )
+    return dataclasses.replace(spec, geoms=geoms, footprint=tuple(map(tuple, spec.footprint_discs())))
 
 
 def object_mjcf(spec: ObjectSpec, body_name: str, pos, friction=0.6, geom_group=1) -> str:

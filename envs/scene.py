@@ -85,12 +85,17 @@ def hold_parked(d, handles: "SceneHandles", weights, held):
     return d.replace(xfrc_applied=d.xfrc_applied.at[bodies, 2].set(lift))
 
 
-def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions()) -> str:
-    """Complete MJCF of the workbench, robot and ``object_specs`` (all parked)."""
+def _body_names(object_specs, body_names):
+    return tuple(body_names) if body_names else tuple(f"obj{i}_{spec.name}" for i, spec in enumerate(object_specs))
+
+
+def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions(), body_names=None) -> str:
+    """Complete MJCF of the workbench, robot and ``object_specs`` (all parked); object i's
+    body is ``body_names[i]`` (default ``obj{i}_{name}``)."""
     contact, equality, grip_actuator = gripper.gripper_equality_and_actuator()
     bodies = "\n".join(
-        objects.object_mjcf(spec, f"obj{i}_{spec.name}", parking_position(i), geom_group=OBJECT_GEOM_GROUP)
-        for i, spec in enumerate(object_specs)
+        objects.object_mjcf(spec, name, parking_position(i), geom_group=OBJECT_GEOM_GROUP)
+        for i, (spec, name) in enumerate(zip(object_specs, _body_names(object_specs, body_names)))
     )
     return f"""<mujoco model="idt_ur5_clutter">
   <compiler angle="radian" autolimits="true"/>
@@ -141,14 +146,14 @@ class SceneHandles:
     object_names: tuple
 
 
-def compile_scene(object_specs, physics: PhysicsOptions = PhysicsOptions()):
+def compile_scene(object_specs, physics: PhysicsOptions = PhysicsOptions(), body_names=None):
     """-> (mujoco.MjModel, SceneHandles)."""
-    model = mujoco.MjModel.from_xml_string(scene_xml(object_specs, physics))
+    names = _body_names(object_specs, body_names)
+    model = mujoco.MjModel.from_xml_string(scene_xml(object_specs, physics, names))
 
     def jid(name):
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
 
-    names = [f"obj{i}_{spec.name}" for i, spec in enumerate(object_specs)]
     handles = SceneHandles(
         arm_qpos=tuple(int(model.jnt_qposadr[jid(f"ur5_joint{k + 1}")]) for k in range(6)),
         finger_qpos=(int(model.jnt_qposadr[jid("finger_l")]), int(model.jnt_qposadr[jid("finger_r")])),
@@ -163,3 +168,35 @@ def compile_scene(object_specs, physics: PhysicsOptions = PhysicsOptions()):
         object_names=tuple(spec.name for spec in object_specs),
     )
     return model, handles
+
+
+# Model fields that differ between the objects a slot can hold: per geom of the template,
+# and per body (the slot's free body) or per dof (its free joint's 6).
+SLOT_GEOM_FIELDS = ("geom_size", "geom_pos", "geom_quat", "geom_rbound", "geom_aabb", "geom_rgba")
+SLOT_BODY_FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_invweight0", "body_subtreemass")
+SLOT_DOF_FIELDS = ("dof_invweight0",)
+
+
+def slot_shapes(slotted_specs) -> dict:
+    """Per object (each laid out on the slot template, ``objects.slotted``), the model fields
+    a slot takes when it holds that object, as MuJoCo's compiler computes them: a
+    one-body model per object -> {field: (n_objects, ...) float32 array}; geom fields are
+    (n_objects, n_template, ...), dof fields (n_objects, 6, ...).
+
+    A free body's inertial frame, inverse weights and geom bounds depend on that body
+    alone, so the one-body model's values are the scene model's."""
+    out = {k: [] for k in SLOT_GEOM_FIELDS + SLOT_BODY_FIELDS + SLOT_DOF_FIELDS}
+    for spec in slotted_specs:
+        xml = (
+            '<mujoco><compiler angle="radian" autolimits="true"/><worldbody>'
+            + objects.object_mjcf(spec, "slot", (0.0, 0.0, 0.0), geom_group=OBJECT_GEOM_GROUP)
+            + "</worldbody></mujoco>"
+        )
+        m = mujoco.MjModel.from_xml_string(xml)
+        for k in SLOT_GEOM_FIELDS:
+            out[k].append(np.asarray(getattr(m, k))[: len(spec.geoms)])
+        for k in SLOT_BODY_FIELDS:
+            out[k].append(np.asarray(getattr(m, k))[1])
+        for k in SLOT_DOF_FIELDS:
+            out[k].append(np.asarray(getattr(m, k))[:6])
+    return {k: np.stack(v).astype(np.float32) for k, v in out.items()}

@@ -22,16 +22,17 @@ import numpy as np
 import envs
 
 
-def mujoco_render(env, qpos, width=480, height=360):
+def mujoco_render(env, state, width=480, height=360):
     """An oblique view of the workspace, or None without an OpenGL context."""
+    model = env.mj_model(np.asarray(state.slot_object))  # the world's own object shapes
     try:
-        renderer = mujoco.Renderer(env.model, height, width)
+        renderer = mujoco.Renderer(model, height, width)
     except Exception as e:  # no EGL/OSMesa/GLFW context on this machine
         print(f"no MuJoCo render ({type(e).__name__}: {e}); set MUJOCO_GL=egl where available")
         return None
-    data = mujoco.MjData(env.model)
-    data.qpos[:] = qpos
-    mujoco.mj_forward(env.model, data)
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.asarray(state.data.qpos)
+    mujoco.mj_forward(model, data)
     cam = mujoco.MjvCamera()
     cam.lookat[:] = (0.0, 0.0, 0.02)
     cam.distance, cam.azimuth, cam.elevation = 0.75, 135.0, -50.0
@@ -54,7 +55,7 @@ def main():
     for i in range(args.scenes):
         state, (depth, seg) = sample(jax.random.fold_in(jax.random.PRNGKey(args.seed), i))
         names = [env.object_names[int(o)] for o in np.asarray(state.slot_object)]
-        rows.append((np.asarray(depth), np.asarray(seg), mujoco_render(env, np.asarray(state.data.qpos)), names))
+        rows.append((np.asarray(depth), np.asarray(seg), mujoco_render(env, state), names))
     cols = 3 if any(r[2] is not None for r in rows) else 2
     fig, axes = plt.subplots(len(rows), cols, figsize=(4.2 * cols, 3.3 * len(rows)), squeeze=False)
     for i, (depth, seg, image, names) in enumerate(rows):

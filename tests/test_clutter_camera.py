@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter, scene
 
 
 @pytest.fixture(scope="module")
@@ -29,31 +28,14 @@ def observe(env):
     return jax.jit(env.observe)
 
 
-_FORWARDS = {}
-
-
-def _forward(env):
-    """One jitted mjx.forward per env (compiled once for the module)."""
-    if id(env) not in _FORWARDS:
-        _FORWARDS[id(env)] = jax.jit(lambda d: scene.forward(env.mx, d))
-    return _FORWARDS[id(env)]
+_ARRANGE = {}
 
 
 def _state_with(env, poses):
-    """A State with object i of the set at (x, y, yaw) resting on the table."""
-    qpos = env._d0.qpos
-    for i, (x, y, yaw) in enumerate(poses):
-        qpos = env._object_qpos(qpos, i, jnp.float32(x), jnp.float32(y), jnp.float32(0.0), jnp.float32(yaw))
-    d = _forward(env)(env._d0.replace(qpos=qpos))
-    n = len(poses)
-    return clutter.State(
-        data=d,
-        slot_object=jnp.arange(n, dtype=jnp.int32),
-        present=jnp.ones(n, bool),
-        placement_ok=jnp.array(True),
-        key=jax.random.PRNGKey(0),
-        attempts=jnp.int32(0),
-    )
+    """A State with object i of the set at (x, y, yaw) resting on the table (slot i + 1)."""
+    if id(env) not in _ARRANGE:  # compiled once for the module
+        _ARRANGE[id(env)] = jax.jit(env.arrange)
+    return _ARRANGE[id(env)](np.arange(len(poses)), np.asarray(poses, np.float32))
 
 
 def test_depth_and_segmentation_of_known_boxes(env, observe):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter, scene
+from envs import clutter, objects, scene
 from idt_jax import planner
 
 
@@ -29,26 +29,26 @@ def scenes(dense_env):
     }
 
 
-def _object_geoms(env, obj):
-    return np.flatnonzero(env.model.geom_bodyid == env.handles.object_body[obj])
+def _slot_geoms(env, slot):
+    return np.flatnonzero(env.model.geom_bodyid == env.handles.object_body[slot])
 
 
 def _gaps(env, state):
-    """Per slot: the smallest signed distance (m) from the object to any other scene object,
-    and the deepest penetration between any two of them (C MuJoCo, mj_geomDistance)."""
-    m = env.model
+    """Per slot: the smallest signed distance (m) from its object to any other scene object
+    (C MuJoCo, mj_geomDistance, on the world's own model)."""
+    m = env.mj_model(state.slot_object)
     d = mujoco.MjData(m)
     d.qpos[:] = np.asarray(state.data.qpos)
     mujoco.mj_forward(m, d)
-    objs = [int(o) for o in np.asarray(state.slot_object)]
+    n = len(env.handles.object_body)
     nearest = []
-    for i, a in enumerate(objs):
+    for i in range(n):
         dists = [
             mujoco.mj_geomDistance(m, d, int(ga), int(gb), 0.2, None)
-            for j, b in enumerate(objs)
+            for j in range(n)
             if j != i
-            for ga in _object_geoms(env, a)
-            for gb in _object_geoms(env, b)
+            for ga in _slot_geoms(env, i)
+            for gb in _slot_geoms(env, j)
         ]
         nearest.append(min(dists))
     return np.asarray(nearest)
@@ -62,11 +62,11 @@ def test_scenes_are_dense_settled_and_inside_the_workspace(dense_env, scenes):
         assert bool(s.placement_ok)
         assert np.all(np.asarray(s.present))
         assert len(set(np.asarray(s.slot_object).tolist())) == 5  # 5 distinct objects
-        pos = np.asarray(s.data.xpos)[np.asarray(env.handles.object_body)[np.asarray(s.slot_object)]]
+        pos = np.asarray(s.data.xpos)[np.asarray(env.handles.object_body)]
         assert np.all(np.abs(pos[:, 0]) < hx + 0.01) and np.all(np.abs(pos[:, 1]) < hy + 0.01), pos
         assert np.all(np.abs(pos[:, 2]) < 0.003), pos  # frames sit at the footprint: resting on the table
         # Settled: every object slower than 3 cm/s (a ball may still roll slowly).
-        dof = np.asarray(env.handles.object_dof)[np.asarray(s.slot_object)]
+        dof = np.asarray(env.handles.object_dof)
         speeds = np.linalg.norm(np.asarray(s.data.qvel)[dof[:, None] + np.arange(3)], axis=1)
         assert np.all(speeds < 0.03), speeds
         gaps = _gaps(env, s)
@@ -108,30 +108,64 @@ def cycle_results():
     return env, [cycle(jax.random.PRNGKey(k)) for k in range(3)]
 
 
-def test_parked_objects_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, scenes):
-    """MJX keeps only the deepest max_contact_points contacts of a world: parked objects must
-    not compete for them (they float, held by xfrc_applied), and every contact C MuJoCo
-    finds in the settled scene must be among those MJX kept."""
-    env, m = dense_env, dense_env.model
+def test_spare_geoms_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, scenes):
+    """MJX keeps only the deepest max_contact_points contacts of a world: the slot template's
+    spare geoms (hidden inside each object) must not take any of them, and every contact C
+    MuJoCo finds in the settled scene (on the world's own model) must be among those MJX kept."""
+    env = dense_env
     for name in ("a", "b", "exp1"):
         state = scenes[name]
-        in_scene = {int(o) for o in np.asarray(state.slot_object)}
-        parked = [o for o in range(len(env.object_names)) if o not in in_scene]
-        qpos = np.asarray(state.data.qpos)
-        for o in parked:  # still where they were put, after the 0.4 s settle
-            np.testing.assert_allclose(qpos[env.handles.object_qpos[o] + 2], scene.PARKING_HEIGHT_M, atol=1e-4)
+        m = env.mj_model(state.slot_object)
+        spares = set()
+        for slot, obj in enumerate(np.asarray(state.slot_object)):
+            layout = objects.slotted(objects.OBJECTS[env.object_names[int(obj)]])
+            spares |= {int(g) for g, geom in zip(_slot_geoms(env, slot), layout.geoms) if geom.spare}
+        assert len(spares) >= 5 * (len(objects.SLOT_TEMPLATE) - 4)  # no object uses more than 4 entries
         contact = state.data._impl.contact
         dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
         kept = {(int(a), int(b)) for a, b, dd in zip(g1, g2, dist) if dd < 1e-3}  # touching or about to
-        bodies = {int(m.geom_bodyid[g]) for pair in kept for g in pair}
-        assert not bodies & {int(env.handles.object_body[o]) for o in parked}
+        assert not {g for pair in kept for g in pair} & spares
         d = mujoco.MjData(m)
-        d.qpos[:] = qpos
+        d.qpos[:] = np.asarray(state.data.qpos)
         mujoco.mj_forward(m, d)
         reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
         assert reference, "a settled scene rests on the table"
+        assert not {g for pair in reference for g in pair} & spares
         kept_pairs = {tuple(sorted(p)) for p in kept}
         assert reference <= kept_pairs, reference - kept_pairs
+
+
+def test_world_model_gives_each_slot_its_objects_fields(dense_env):
+    """A world's model equals, slot by slot, a model compiled with its objects in fixed
+    bodies (mass, inertia, inverse weights: what the contact solver's softness uses); the
+    JAX and the C MuJoCo copies agree."""
+    env = dense_env
+    slot_object = np.array([7, 10, 12, 0, 9])  # tomato soup can, spoon, dumbbell, brick, duckie
+    fixed, handles = scene.compile_scene([objects.OBJECTS[env.object_names[o]] for o in slot_object])
+    m = env.mj_model(slot_object)
+    mx = jax.jit(env.world_model)(slot_object)
+    for k in scene.SLOT_GEOM_FIELDS + scene.SLOT_BODY_FIELDS + scene.SLOT_DOF_FIELDS:
+        np.testing.assert_allclose(np.asarray(getattr(mx, k)), getattr(m, k), rtol=1e-5, atol=1e-6, err_msg=k)
+    for k in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_invweight0", "body_subtreemass"):
+        np.testing.assert_allclose(getattr(m, k)[list(env.handles.object_body)], getattr(fixed, k)[list(handles.object_body)], rtol=1e-5, atol=1e-7, err_msg=k)
+    np.testing.assert_allclose(m.body_subtreemass[0], fixed.body_subtreemass[0], rtol=1e-6)
+    dofs = np.asarray(env.handles.object_dof)[:, None] + np.arange(6)
+    fixed_dofs = np.asarray(handles.object_dof)[:, None] + np.arange(6)
+    np.testing.assert_allclose(m.dof_invweight0[dofs], fixed.dof_invweight0[fixed_dofs], rtol=1e-5)
+    for slot, o in enumerate(slot_object):  # each real geom sits at its template entry
+        spec = objects.OBJECTS[env.object_names[o]]
+        layout = [(g.kind, g.size, g.pos, g.yaw_deg) if not g.spare else None for g in objects.slotted(spec).geoms]
+        fixed_geoms = np.flatnonzero(fixed.geom_bodyid == handles.object_body[slot])
+        for g, fixed_geom in zip(spec.geoms, fixed_geoms):
+            entry = _slot_geoms(env, slot)[layout.index((g.kind, g.size, g.pos, g.yaw_deg))]
+            for k in ("geom_type", "geom_size", "geom_pos", "geom_quat", "geom_rbound"):
+                np.testing.assert_allclose(getattr(m, k)[entry], getattr(fixed, k)[fixed_geom], atol=1e-7, err_msg=k)
+
+
+def test_objects_that_do_not_fit_the_slot_template_are_refused():
+    four_balls = objects.ObjectSpec("balls", tuple(objects.Geom("sphere", (0.01,), (0.03 * i, 0.0, 0.01)) for i in range(4)), 0.1, "test")
+    with pytest.raises(ValueError, match="does not fit the slot template"):
+        objects.slotted(four_balls)
 
 
 def test_full_cycle_success_removes_the_object(cycle_results):
@@ -147,8 +181,7 @@ def test_full_cycle_success_removes_the_object(cycle_results):
             assert clutter.ENV_REASONS[int(info.reason)] == "ok" and float(info.lift_m) > 0.1
             assert int(seen_after) == 0 and not bool(after.present[0])  # gone from the next image
             # Parked: floating at its parking spot after the 0.2 s settle, not falling.
-            obj = int(state.slot_object[0])
-            z = float(after.data.qpos[env.handles.object_qpos[obj] + 2])
+            z = float(after.data.qpos[env.handles.object_qpos[0] + 2])
             assert abs(z - scene.PARKING_HEIGHT_M) < 1e-3, z
         else:
             assert clutter.ENV_REASONS[int(info.reason)] != "ok"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter, objects, scene
+from envs import objects
 from idt_jax import planner
 
 LARGE_RF = ("spoon", "banana", "dumbbell", "clamp")
@@ -19,17 +19,7 @@ def renders():
     env = envs.make("ur5_clutter", object_set="exp2", num_objects=1, image_width=320, image_height=240)
 
     def render(obj, yaw):
-        qpos = env._object_qpos(env._d0.qpos, obj, jnp.float32(0.0), jnp.float32(0.0), jnp.float32(0.0), yaw)
-        d = scene.forward(env.mx, jax.lax.optimization_barrier(env._d0).replace(qpos=qpos))
-        state = clutter.State(
-            data=d,
-            slot_object=obj[None].astype(jnp.int32),
-            present=jnp.ones(1, bool),
-            placement_ok=jnp.array(True),
-            key=jax.random.PRNGKey(0),
-            attempts=jnp.int32(0),
-        )
-        return env.observe(state)
+        return env.observe(env.arrange(obj[None], jnp.stack([0.0, 0.0, yaw])[None]))
 
     render = jax.jit(render)
     out = {}
