@@ -4,7 +4,8 @@
 # (--wait_for), so no two timings share the card. Rows (ROWS, default "w1024 w4096
 # w8192"): wN = N worlds of exp2 scenes; tf32 = 4096 worlds with TF32 matmuls; base_<row> =
 # that row run from the checkout in BASELINE (an older commit, e.g. `git archive ed557df | tar
-# x -C baseline`), the same-run reference for a change. Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
+# x -C baseline`), the same-run reference for a change. BREAKDOWN_WORLDS=N adds
+# bench/physics_breakdown.py at N worlds (compiled beside the rows, timed after them). Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
 # returns at most 8 files; the markers live in a temporary folder).
 #   [ROWS="w4096 w8192"] [MEM_FRACTION=0.45] bash bench/gpu_clutter_sweep.sh OUT_DIR
 set -u
@@ -13,13 +14,12 @@ out=${1:?output folder}
 rows=${ROWS:-w1024 w4096 w8192}
 mkdir -p "$out/sweep"
 marks=$(mktemp -d)
-export XLA_PYTHON_CLIENT_PREALLOCATE=false
 # Several processes share the card: cap each (on 2026-12-13 two rows died out of memory while
 # the others held what their compilation's autotuning had grown to). Default: an equal share
 # of 90% (at 0.15 an 8192-world row ran out of an H100's 80 GB; 0.45 with two rows did not).
 n_rows=$(echo $rows | wc -w)
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-$(awk -v n="$n_rows" 'BEGIN { printf "%.2f", 0.9 / (n > 0 ? n : 1) }')}
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/summary.txt"
+share_card "$out/summary.txt"
 python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
 tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
 args_of() {
@@ -49,7 +49,12 @@ for name in $rows; do
   ) &
   prev=$name
 done
+if [ -n "${BREAKDOWN_WORLDS:-}" ]; then
+  timeout "${BENCH_TIMEOUT_S:-470}" python3 bench/physics_breakdown.py --worlds "$BREAKDOWN_WORLDS" \
+    --wait_for "$marks/$prev.done" --wait_timeout_s 560 2>&1 | quiet_xla > "$out/sweep/breakdown.txt" &
+fi
 wait
 for name in $rows; do echo "== $name"; tail -4 "$out/sweep/$name.log"; done >> "$out/summary.txt"
+[ -f "$out/sweep/breakdown.txt" ] && tail -10 "$out/sweep/breakdown.txt" >> "$out/summary.txt"
 tar czf "$out/sweep.tgz" -C "$out" sweep && rm -rf "${out:?}/sweep"
 cat "$out/summary.txt"

@@ -2,18 +2,17 @@
 # One GPU call for the evaluations: the TF32 check; then, side by side, bench_planner.py
 # (while the others compile: the card is idle then), eval_paper.py (1000 scenes),
 # eval_paper_no_stop.py (NO_STOP_SCENES, default 300), eval_clear.py if RUN_CLEAR=1
-# (CLEAR_SCENES, default 200) and bench_clutter.py at 4096 worlds, which times only after
-# the evaluations are done (--wait_for). The evaluations' GPU phases share the card, so their
+# (CLEAR_SCENES, default 200) and bench_clutter.py at CLUTTER_WORLDS (default 4096) worlds,
+# which times only after the evaluations are done (--wait_for). The evaluations' GPU phases share the card, so their
 # wall times are upper bounds. Each eval workdir (its log inside) comes back as a tarball,
 # and the markers stay out of OUT_DIR: the device returns at most 8 files.
-#   [RUN_NO_STOP=0] [RUN_CLEAR=1] [RUN_CLUTTER=0] bash bench/gpu_session.sh OUT_DIR
+#   [RUN_NO_STOP=0] [RUN_CLEAR=1] [RUN_CLUTTER=0] [CLUTTER_WORLDS=8192] bash bench/gpu_session.sh OUT_DIR
 set -u
 . "$(dirname "$0")/gpu_lib.sh"
 out=${1:?output folder}
 mkdir -p "$out"
-export XLA_PYTHON_CLIENT_PREALLOCATE=false  # several processes on one card, memory on demand
 marks=$(mktemp -d)  # "done" markers
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/session.txt"
+share_card "$out/session.txt"
 python3 bench/check_precision.py 2>&1 | quiet_xla | tee -a "$out/session.txt"
 run_eval() {  # config name, flags...
   local name=$1; shift
@@ -29,7 +28,8 @@ run_eval eval_paper &
 [ "${RUN_NO_STOP:-1}" = 1 ] || touch "$marks/eval_paper_no_stop.done"
 [ "${RUN_CLEAR:-0}" = 1 ] && run_eval eval_clear --config.scenes="${CLEAR_SCENES:-200}" &
 [ "${RUN_CLEAR:-0}" = 1 ] || touch "$marks/eval_clear.done"
-[ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds 4096 --ray_chunks 32 \
+worlds=${CLUTTER_WORLDS:-4096}
+[ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds "$worlds" --ray_chunks $((worlds / 128)) \
   --out "$out/bench_clutter.json" --wait_for "$marks"/{eval_paper,eval_paper_no_stop,eval_clear}.done --wait_timeout_s 500 2>&1 \
   | quiet_xla > "$out/bench_clutter.log" &
 python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/bench_planner.txt"

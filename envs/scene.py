@@ -2,13 +2,16 @@
 
 World frame: z up, origin on the workbench top at the centre of the workspace (the table
 is the plane z = 0). The UR5's base stands on the table at ``ROBOT_BASE`` with the same
-orientation as the world. Objects that are not in the current scene wait at parking spots
-far outside the workspace and the camera's view, floating 1 m above the table: an upward
-force equal to their weight (``Data.xfrc_applied``, see :func:`hold_parked`) keeps them
-there, touching nothing. Why not let them rest on the table: every resting object makes
-contacts (a box 4, a can 8), and MJX keeps only the ``max_contact_points`` deepest of all
-candidate contacts in a world; 9 parked objects took 30-40 of the 48 slots, and the
-objects in the scene lost their table and neighbour contacts (they sank and jittered).
+orientation as the world. The free object bodies are the clutter env's object slots
+(laid out on ``objects.SLOT_TEMPLATE``; :func:`slot_shapes` gives each object's fields for
+them), or fixed objects for the robot's own tests. Objects that are not in the scene (a
+grasped one) wait at parking spots far outside the workspace and the camera's view,
+floating 1 m above the table: an upward force equal to their weight
+(``Data.xfrc_applied``, see :func:`hold_parked`) keeps them there, touching nothing. Why
+not let them rest on the table: every resting object makes contacts (a box 4, a can 8),
+and MJX keeps only the ``max_contact_points`` deepest of all candidate contacts in a world;
+when the model held every object of the set, 9 parked objects took 30-40 of the 48, and
+the objects in the scene lost their table and neighbour contacts (they sank and jittered).
 
 Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 - 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
