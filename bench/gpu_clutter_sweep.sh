@@ -20,12 +20,13 @@ marks=$(mktemp -d)
 n_rows=$(echo $rows | wc -w)
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-$(awk -v n="$n_rows" 'BEGIN { printf "%.2f", 0.9 / (n > 0 ? n : 1) }')}
 share_card "$out/summary.txt"
-python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
-tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
+[ "${RUN_PLANNER:-1}" = 1 ] && python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
+[ "${RUN_PLANNER:-1}" = 1 ] && tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
 args_of() {
   case ${1#base_} in
     tf32) echo "--worlds 4096 --ray_chunks 32 --precision tensorfloat32" ;;
     w4096) echo "--worlds 4096 --ray_chunks 32" ;;
+    w16384) echo "--worlds 16384 --ray_chunks 128" ;;
     w8192) echo "--worlds 8192 --ray_chunks 64" ;;  # one pass of 4800 rays x 4096 worlds x 40 geoms wanted 8.8 GB
     w*) echo "--worlds ${1#w}" ;;
   esac
