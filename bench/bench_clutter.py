@@ -78,10 +78,14 @@ def main():
     p.add_argument("--out", default="")
     p.add_argument("--precision", default=numerics.PRECISION, help="matmul precision of geometry and physics (e.g. tensorfloat32)")
     p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names")
+    p.add_argument("--physics", nargs="*", default=[], metavar="KEY=VALUE", help="scene.PhysicsOptions overrides, e.g. max_geom_pairs=24")
     a = p.parse_args()
     numerics.PRECISION = a.precision  # read when the env's functions are traced
     object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
-    env = envs.make("ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
+    physics = {k: type(getattr(scene.PhysicsOptions(), k))(v) for k, v in (kv.split("=", 1) for kv in a.physics)}
+    env = envs.make(
+        "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks, physics=physics
+    )
     pcfg = env.planner_config()
     params = planner.default_params("idt")
     steps_per_attempt = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
@@ -136,7 +140,7 @@ def main():
         print(json.dumps(row), flush=True)
         if a.out:
             with open(a.out, "w") as f:
-                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
+                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, physics=physics, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
     print(f"{steps_per_attempt} physics steps per attempt (incl. the settle after it); {a.width}x{a.height} images")
     print("| worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
     print("|---:|---:|---:|---:|---:|---:|---:|---|---:|")

@@ -2,7 +2,8 @@
 # One GPU call: bench_planner.py first, then bench_clutter.py rows side by side: each
 # process compiles at once (16 CPU cores) and times only after the row before it is done
 # (--wait_for), so no two timings share the card. Rows (ROWS, default "w1024 w4096
-# w8192"): wN = N worlds of exp2 scenes; tf32 = 4096 worlds with TF32 matmuls; base_<row> =
+# w8192"): wN = N worlds of exp2 scenes; tf32 = 4096 worlds with TF32 matmuls; pairsK = 8192
+# worlds with max_geom_pairs K (default 32: narrow-phase pairs per geom-type group); base_<row> =
 # that row run from the checkout in BASELINE (an older commit, e.g. `git archive ed557df | tar
 # x -C baseline`), the same-run reference for a change. BREAKDOWN_WORLDS=N adds
 # bench/physics_breakdown.py at N worlds (compiled beside the rows, timed after them). Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
@@ -23,12 +24,14 @@ share_card "$out/summary.txt"
 [ "${RUN_PLANNER:-1}" = 1 ] && python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
 [ "${RUN_PLANNER:-1}" = 1 ] && tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
 args_of() {
-  case ${1#base_} in
+  local row=${1#base_}
+  case $row in
     tf32) echo "--worlds 4096 --ray_chunks 32 --precision tensorfloat32" ;;
+    pairs*) echo "--worlds 8192 --ray_chunks 64 --physics max_geom_pairs=${row#pairs}" ;;
     w4096) echo "--worlds 4096 --ray_chunks 32" ;;
     w16384) echo "--worlds 16384 --ray_chunks 128" ;;
     w8192) echo "--worlds 8192 --ray_chunks 64" ;;  # one pass of 4800 rays x 4096 worlds x 40 geoms wanted 8.8 GB
-    w*) echo "--worlds ${1#w}" ;;
+    w*) echo "--worlds ${row#w}" ;;
   esac
 }
 first=1; prev=""

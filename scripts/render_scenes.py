@@ -22,13 +22,19 @@ import numpy as np
 import envs
 
 
+_NO_GL = []  # set once a context could not be made: a second try aborts the process
+
+
 def mujoco_render(env, state, width=480, height=360):
     """An oblique view of the workspace, or None without an OpenGL context."""
+    if _NO_GL:
+        return None
     model = env.mj_model(np.asarray(state.slot_object))  # the world's own object shapes
     try:
         renderer = mujoco.Renderer(model, height, width)
     except Exception as e:  # no EGL/OSMesa/GLFW context on this machine
         print(f"no MuJoCo render ({type(e).__name__}: {e}); set MUJOCO_GL=egl where available")
+        _NO_GL.append(True)
         return None
     data = mujoco.MjData(model)
     data.qpos[:] = np.asarray(state.data.qpos)
