@@ -177,14 +177,21 @@ class ClutterEnv:
         indices into ``object_names``): the template model with each slot's geom, body
         and dof fields (``scene.SLOT_*_FIELDS``) set to its object's. Call it inside the
         per-world (vmapped) function: the result's replaced fields are then batched."""
-        mx, slots = self.mx, jnp.asarray(slot_object, jnp.int32)
-        new = {k: mx.__getattribute__(k).at[self._slot_geoms].set(self._shapes[k][slots]) for k in scene.SLOT_GEOM_FIELDS}
+        mx, slots = self.mx, self._check_slots(slot_object)
+        new = {k: getattr(mx, k).at[self._slot_geoms].set(self._shapes[k][slots]) for k in scene.SLOT_GEOM_FIELDS}
         bodies = np.asarray(self.handles.object_body)
-        new.update({k: mx.__getattribute__(k).at[bodies].set(self._shapes[k][slots]) for k in scene.SLOT_BODY_FIELDS})
-        new.update({k: mx.__getattribute__(k).at[self._slot_dofs].set(self._shapes[k][slots]) for k in scene.SLOT_DOF_FIELDS})
+        new.update({k: getattr(mx, k).at[bodies].set(self._shapes[k][slots]) for k in scene.SLOT_BODY_FIELDS})
+        new.update({k: getattr(mx, k).at[self._slot_dofs].set(self._shapes[k][slots]) for k in scene.SLOT_DOF_FIELDS})
         # The world body's subtree holds every body.
         new["body_subtreemass"] = new["body_subtreemass"].at[0].set(jnp.sum(new["body_mass"]))
         return mx.tree_replace(new)
+
+    def _check_slots(self, slot_object):
+        slot_object = jnp.asarray(slot_object)
+        n = int(self.config.num_objects)
+        if slot_object.shape != (n,) or not jnp.issubdtype(slot_object.dtype, jnp.integer):
+            raise ValueError(f"slot_object must be ({n},) integer indices into object_names, got {slot_object.shape} {slot_object.dtype}")
+        return slot_object.astype(jnp.int32)
 
     def mj_model(self, slot_object) -> mujoco.MjModel:
         """A C MuJoCo model of a world whose slots hold ``slot_object`` (NumPy): the slot
@@ -192,7 +199,10 @@ class ClutterEnv:
         :meth:`world_model`'s (compiled, not copied: C MuJoCo's collision also needs each
         body's bounding-volume tree, which MJX does not use). For rendering and for checking
         MJX against C MuJoCo."""
-        specs = [objects.slotted(objects.OBJECTS[self.object_names[int(o)]]) for o in np.asarray(slot_object)]
+        slot_object = np.asarray(self._check_slots(slot_object))
+        if slot_object.min() < 0 or slot_object.max() >= len(self.object_names):
+            raise ValueError(f"slot_object {slot_object} out of range for {len(self.object_names)} objects")
+        specs = [objects.slotted(objects.OBJECTS[self.object_names[int(o)]]) for o in slot_object]
         names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in self.handles.object_body]
         model, _ = scene.compile_scene(specs, scene.PhysicsOptions(**self.config.physics.to_dict()), names)
         return model
@@ -308,45 +318,41 @@ class ClutterEnv:
         ``num_objects`` of them. Jit- and vmap-able over keys."""
         key, k_layout = jax.random.split(key)
         slot_object, poses, ok = self._sample_layout(k_layout, object_mask)
-        # The barrier keeps the initial Data from being a compile-time constant: XLA's CPU
-        # compiler spent minutes constant-folding the settle loop otherwise (25 s with it).
-        d0 = jax.lax.optimization_barrier(self._d0)
-        qpos = d0.qpos
-        for i in range(int(self.config.num_objects)):
-            qpos = self._object_qpos(qpos, i, poses[i, 0], poses[i, 1], 0.0005, poses[i, 2])
-        none_parked = jnp.zeros(int(self.config.num_objects), bool)
-        d0 = scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights[slot_object], none_parked)
-        d = self._settle(self.world_model(slot_object), d0, self.config.settle_s)
-        state = State(
-            data=d,
-            slot_object=slot_object,
-            present=jnp.ones(int(self.config.num_objects), bool),
-            placement_ok=ok,
-            key=key,
-            attempts=jnp.int32(0),
-        )
-        return state.replace(present=self._present(state))
+        # Dropped from 0.5 mm: the settle finds each object's resting contact.
+        d = self._settle(self.world_model(slot_object), self._placed(slot_object, poses, 0.0005), self.config.settle_s)
+        return self._new_state(d, slot_object, ok, key)
 
     @full_precision
     def arrange(self, slot_object, poses) -> State:
         """A hand-made scene: slot i holds object ``slot_object[i]`` (index into
         ``object_names``) standing on the table at ``poses[i]`` = (x, y, yaw) (metres,
         radians). Not settled (kinematics only); the arm at home. Jit-able."""
-        slot_object = jnp.asarray(slot_object, jnp.int32)
+        slot_object = self._check_slots(slot_object)
         poses = jnp.asarray(poses, jnp.float32)
+        if poses.shape != (slot_object.shape[0], 3):
+            raise ValueError(f"poses must be (num_objects, 3) = ({slot_object.shape[0]}, 3) rows of (x, y, yaw), got {poses.shape}")
+        d = scene.forward(self.world_model(slot_object), self._placed(slot_object, poses, 0.0))
+        return self._new_state(d, slot_object, jnp.array(True), jax.random.PRNGKey(0))
+
+    def _placed(self, slot_object, poses, z):
+        """The initial Data with slot i at (x, y, yaw) = poses[i], its frame ``z`` above the
+        table, at rest, nothing parked."""
+        # The barrier keeps the initial Data from being a compile-time constant: XLA's CPU
+        # compiler spent minutes constant-folding the settle loop otherwise (25 s with it).
         d0 = jax.lax.optimization_barrier(self._d0)
         qpos = d0.qpos
         for i in range(int(self.config.num_objects)):
-            qpos = self._object_qpos(qpos, i, poses[i, 0], poses[i, 1], jnp.float32(0.0), poses[i, 2])
+            qpos = self._object_qpos(qpos, i, poses[i, 0], poses[i, 1], jnp.float32(z), poses[i, 2])
         none_parked = jnp.zeros(int(self.config.num_objects), bool)
-        d = scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights[slot_object], none_parked)
-        d = scene.forward(self.world_model(slot_object), d)
+        return scene.hold_parked(d0.replace(qpos=qpos), self.handles, self._weights[slot_object], none_parked)
+
+    def _new_state(self, d, slot_object, placement_ok, key):
         state = State(
             data=d,
             slot_object=slot_object,
             present=jnp.ones(int(self.config.num_objects), bool),
-            placement_ok=jnp.array(True),
-            key=jax.random.PRNGKey(0),
+            placement_ok=placement_ok,
+            key=key,
             attempts=jnp.int32(0),
         )
         return state.replace(present=self._present(state))

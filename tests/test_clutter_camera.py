@@ -91,6 +91,17 @@ def test_bad_configs_raise_clear_errors(overrides, message):
         envs.make("ur5_clutter", **overrides)
 
 
+def test_bad_hand_made_scenes_raise_clear_errors(env):
+    with pytest.raises(ValueError, match=r"slot_object must be \(2,\)"):
+        env.arrange(np.arange(3), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="integer indices"):
+        env.world_model(np.array([0.0, 1.0]))
+    with pytest.raises(ValueError, match=r"poses must be \(num_objects, 3\)"):
+        env.arrange(np.arange(2), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="out of range"):
+        env.mj_model(np.array([0, 5]))
+
+
 def test_unknown_env_name():
     with pytest.raises(ValueError, match="unknown environment"):
         envs.make("ur10_clutter")
