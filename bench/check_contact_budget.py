@@ -11,23 +11,9 @@ loses one. The test suite checks the default setting on three scenes
 import argparse
 
 import jax
-import mujoco
-import numpy as np
 
 import envs
-
-
-def lost_pairs(env, state):
-    """Geom pairs C MuJoCo finds penetrating that MJX did not keep (within 1 mm)."""
-    contact = state.data._impl.contact
-    dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
-    kept = {tuple(sorted((int(a), int(b)))) for a, b, d in zip(g1, g2, dist) if d < 1e-3}
-    m = env.mj_model(state.slot_object)
-    d = mujoco.MjData(m)
-    d.qpos[:] = np.asarray(state.data.qpos)
-    mujoco.mj_forward(m, d)
-    reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
-    return reference - kept, len(reference)
+from envs import clutter
 
 
 def main():
@@ -41,9 +27,10 @@ def main():
     reset = jax.jit(env.reset)
     bad = 0
     for k in range(a.scenes):
-        lost, n = lost_pairs(env, reset(jax.random.PRNGKey(100 + k)))
+        kept, reference = clutter.kept_and_reference_contacts(env, reset(jax.random.PRNGKey(100 + k)))
+        lost = reference - kept
         bad += bool(lost)
-        print(f"scene {k}: {n} touching pairs in C MuJoCo, {len(lost)} not kept by MJX {sorted(lost)}")
+        print(f"scene {k}: {len(reference)} touching pairs in C MuJoCo, {len(lost)} not kept by MJX {sorted(lost)}")
     print(f"{physics}: {bad} of {a.scenes} scenes lost contacts")
     raise SystemExit(1 if bad else 0)
 

@@ -6,8 +6,9 @@
 # worlds with max_geom_pairs K (default 32: narrow-phase pairs per geom-type group); base_<row> =
 # that row run from the checkout in BASELINE (an older commit, e.g. `git archive ed557df | tar
 # x -C baseline`), the same-run reference for a change. BREAKDOWN_WORLDS=N adds
-# bench/physics_breakdown.py at N worlds (compiled beside the rows, timed after them). Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device
-# returns at most 8 files; the markers live in a temporary folder).
+# bench/physics_breakdown.py at N worlds (compiled beside the rows, timed after them).
+# Everything comes back as OUT_DIR/summary.txt + OUT_DIR/sweep.tgz (the device returns at
+# most 8 files; the markers live in a temporary folder). RUN_PLANNER=0 skips bench_planner.
 #   [ROWS="w4096 w8192"] [MEM_FRACTION=0.45] bash bench/gpu_clutter_sweep.sh OUT_DIR
 set -u
 . "$(dirname "$0")/gpu_lib.sh"

@@ -3,8 +3,8 @@
 # (while the others compile: the card is idle then), eval_paper.py (1000 scenes),
 # eval_paper_no_stop.py (NO_STOP_SCENES, default 300), eval_clear.py if RUN_CLEAR=1
 # (CLEAR_SCENES, default 200) and bench_clutter.py at CLUTTER_WORLDS (default 4096) worlds,
-# which times only after the evaluations are done (--wait_for). The evaluations' GPU phases share the card, so their
-# wall times are upper bounds. Each eval workdir (its log inside) comes back as a tarball,
+# which times only after the evaluations are done (--wait_for). The evaluations' GPU phases
+# share the card, so their wall times are upper bounds. Each eval workdir (its log inside) comes back as a tarball,
 # and the markers stay out of OUT_DIR: the device returns at most 8 files.
 #   [RUN_NO_STOP=0] [RUN_CLEAR=1] [RUN_CLUTTER=0] [CLUTTER_WORLDS=8192] bash bench/gpu_session.sh OUT_DIR
 set -u

@@ -111,8 +111,9 @@ class ClutterEnv:
         n_slots = int(c.num_objects)
         slotted = [objects.slotted(s) for s in specs]
         # The template model: slot i holds object i (mod the set) until a world says otherwise.
+        template_objects = np.arange(n_slots) % len(specs)
         self.model, self.handles = scene.compile_scene(
-            [slotted[i % len(specs)] for i in range(n_slots)], physics, [f"slot{i + 1}" for i in range(n_slots)]
+            [slotted[o] for o in template_objects], physics, [f"slot{i + 1}" for i in range(n_slots)]
         )
         self.mx = mjx.put_model(self.model)
         self._shapes = {k: jnp.asarray(v) for k, v in scene.slot_shapes(slotted).items()}
@@ -133,9 +134,7 @@ class ClutterEnv:
         # Each object's weight (N), for holding a parked slot up.
         self._weights = self._shapes["body_mass"] * float(np.linalg.norm(self.model.opt.gravity))
         d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
-        self._d0 = scene.hold_parked(
-            d0, self.handles, jnp.asarray(scene.object_weights(self.model, self.handles)), np.ones(n_slots, bool)
-        )
+        self._d0 = scene.hold_parked(d0, self.handles, self._weights[template_objects], np.ones(n_slots, bool))
         self._rays = self._camera_rays()
 
     # ------------------------------------------------------------------ config checks
@@ -489,6 +488,22 @@ class ClutterEnv:
             tcp=jnp.stack([command.x, command.y, command.z]),
         )
         return new_state, step_info
+
+
+def kept_and_reference_contacts(env: ClutterEnv, state: State):
+    """The contact budget's check: -> (geom pairs MJX kept in ``state``, touching or within
+    1 mm; geom pairs C MuJoCo finds penetrating in the same state on the world's own model,
+    ``env.mj_model``). Pairs are sorted (geom1, geom2) tuples; every reference pair should
+    be kept. One world, NumPy (not jit-able)."""
+    contact = state.data._impl.contact
+    dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
+    kept = {tuple(sorted((int(a), int(b)))) for a, b, dd in zip(g1, g2, dist) if dd < 1e-3}
+    m = env.mj_model(state.slot_object)
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(state.data.qpos)
+    mujoco.mj_forward(m, d)
+    reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
+    return kept, reference
 
 
 def _finite(d: mjx.Data):

@@ -70,18 +70,12 @@ def parking_position(i: int) -> tuple:
     return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], PARKING_HEIGHT_M)
 
 
-def object_weights(model: mujoco.MjModel, handles: "SceneHandles") -> np.ndarray:
-    """(n_objects,) each object's weight in newtons (mass x |gravity|)."""
-    g = float(np.linalg.norm(model.opt.gravity))
-    return np.asarray([model.body_subtreemass[b] * g for b in handles.object_body], np.float32)
-
-
 def hold_parked(d, handles: "SceneHandles", weights, held):
     """Sets the upward force on each object's body: its weight where ``held`` (parked:
     weightless, it stays where it was put), zero otherwise (gravity acts).
 
     d: mjx.Data (or anything with an ``xfrc_applied`` (nbody, 6) array); weights: (n_objects,)
-    newtons from :func:`object_weights`; held: (n_objects,) bool. xfrc_applied acts at the
+    newtons (mass x |gravity|); held: (n_objects,) bool. xfrc_applied acts at the
     body's centre of mass, so the force cancels gravity exactly and adds no torque."""
     bodies = jnp.asarray(handles.object_body)
     lift = jnp.where(jnp.asarray(held), jnp.asarray(weights), 0.0).astype(d.xfrc_applied.dtype)

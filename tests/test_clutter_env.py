@@ -115,24 +115,16 @@ def test_spare_geoms_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, s
     env = dense_env
     for name in ("a", "b", "exp1"):
         state = scenes[name]
-        m = env.mj_model(state.slot_object)
         spares = set()
         for slot, obj in enumerate(np.asarray(state.slot_object)):
             layout = objects.slotted(objects.OBJECTS[env.object_names[int(obj)]])
             spares |= {int(g) for g, geom in zip(_slot_geoms(env, slot), layout.geoms) if geom.spare}
         assert len(spares) >= 5 * (len(objects.SLOT_TEMPLATE) - 4)  # no object uses more than 4 entries
-        contact = state.data._impl.contact
-        dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
-        kept = {(int(a), int(b)) for a, b, dd in zip(g1, g2, dist) if dd < 1e-3}  # touching or about to
+        kept, reference = clutter.kept_and_reference_contacts(env, state)
         assert not {g for pair in kept for g in pair} & spares
-        d = mujoco.MjData(m)
-        d.qpos[:] = np.asarray(state.data.qpos)
-        mujoco.mj_forward(m, d)
-        reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
         assert reference, "a settled scene rests on the table"
         assert not {g for pair in reference for g in pair} & spares
-        kept_pairs = {tuple(sorted(p)) for p in kept}
-        assert reference <= kept_pairs, reference - kept_pairs
+        assert reference <= kept, reference - kept
 
 
 def test_world_model_gives_each_slot_its_objects_fields(dense_env):
