@@ -411,17 +411,10 @@ def _hull_candidates(us, vs, mask):
     return points, jnp.concatenate([has, has])
 
 
-def _object_frame(us, vs, centroid, phi):
-    """Object-frame (x, y) of image points (the rotation of tiles_lib.object_frame_coords)."""
-    du, dv = us - centroid[0], vs - centroid[1]
-    c, s = jnp.cos(phi), jnp.sin(phi)
-    return du * c - dv * s, du * s + dv * c
-
-
 def _box_of_points(points, ok, centroid, phi, pixel):
     """Object-frame box (xmin, xmax, ymin, ymax) of points, and its area in whole samples
     (each sample covers ``pixel`` x ``pixel`` image pixels)."""
-    x, y = _object_frame(points[:, 0], points[:, 1], centroid, phi)
+    x, y = tiles_lib.to_object_frame(points[:, 0], points[:, 1], centroid, phi)
     xmin, xmax = _masked_min_max(x, ok)
     ymin, ymax = _masked_min_max(y, ok)
     return (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + pixel) * (ymax - ymin + pixel), 1.0)
@@ -436,7 +429,7 @@ def _mask_geometry(us, vs, mask, pixel=1.0) -> MaskGeometry:
     areas = jax.vmap(lambda p: _box_of_points(points, ok, centroid, p, pixel)[1])(steps)
     phi = jnp.where(anisotropy < ISOTROPY_THRESHOLD, steps[jnp.argmin(areas)], phi)
     (xmin, xmax, ymin, ymax), a_box = _box_of_points(points, ok, centroid, phi, pixel)
-    x, y = _object_frame(us, vs, centroid, phi)
+    x, y = tiles_lib.to_object_frame(us, vs, centroid, phi)
     free_ratio = jnp.clip((a_box - n * pixel * pixel) / a_box * 100.0, 0.0, 100.0)
     box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
     return MaskGeometry(centroid, phi, jnp.stack([xmin, xmax, ymin, ymax]), box_center, free_ratio, x, y)

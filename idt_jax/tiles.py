@@ -210,18 +210,22 @@ class Tile:
     reference: jax.Array
 
 
-def object_frame_coords(shape: tuple[int, int], area: ObjectArea) -> tuple[jax.Array, jax.Array]:
-    """Object-frame coordinates of every pixel centre, ``(x, y)`` each ``(H, W)``, pixels.
+def to_object_frame(u, v, center, rotation) -> tuple[jax.Array, jax.Array]:
+    """Object-frame ``(x, y)`` (pixels) of image points ``(u, v)`` (any matching shapes) for
+    an object frame centred at image point ``center`` (u, v) and rotated by ``rotation``
+    (radians). ``x`` runs along the object's minor axis, ``y`` along the major axis pointing
+    down the displayed tile (the image's +v when the rotation is 0)."""
+    du, dv = u - center[0], v - center[1]
+    c, s = jnp.cos(rotation), jnp.sin(rotation)
+    return du * c - dv * s, du * s + dv * c
 
-    ``x`` runs along the object's minor axis, ``y`` along the major axis pointing down the
-    displayed tile (the image's +v when the rotation is 0).
-    """
+
+def object_frame_coords(shape: tuple[int, int], area: ObjectArea) -> tuple[jax.Array, jax.Array]:
+    """Object-frame coordinates (:func:`to_object_frame`) of every pixel centre, ``(x, y)``
+    each ``(H, W)``, pixels."""
     h, w = shape
     v, u = jnp.meshgrid(jnp.arange(h, dtype=jnp.float32), jnp.arange(w, dtype=jnp.float32), indexing="ij")
-    du = u - area.center[0]
-    dv = v - area.center[1]
-    c, s = jnp.cos(area.rotation), jnp.sin(area.rotation)
-    return du * c - dv * s, du * s + dv * c
+    return to_object_frame(u, v, area.center, area.rotation)
 
 
 def _cell_index(coord: jax.Array, edges: jax.Array) -> jax.Array:
@@ -346,8 +350,7 @@ def grid_frame(center, rotation, top_left=(0.0, 0.0), stride=1.0) -> GridFrame:
     """The :class:`GridFrame` of the image pixels ``(u, v) = top_left + stride * (c, r)`` in
     the object frame centred at image point ``center`` (u, v) with ``rotation`` (radians)."""
     c, s = jnp.cos(rotation), jnp.sin(rotation)
-    du, dv = top_left[0] - center[0], top_left[1] - center[1]
-    origin = jnp.stack([du * c - dv * s, du * s + dv * c])
+    origin = jnp.stack(to_object_frame(top_left[0], top_left[1], center, rotation))
     return GridFrame(origin, stride * jnp.stack([-s, c]), stride * jnp.stack([c, s]))
 
 
