@@ -24,7 +24,7 @@ import numpy as np
 
 import c_mujoco  # bench/c_mujoco.py (this script's folder is on sys.path)
 import envs
-from envs import objects, scene
+from envs import clutter, objects, scene
 from idt_jax import numerics, planner
 
 
@@ -55,6 +55,12 @@ def wait_for(paths, timeout_s):
     return time.perf_counter() - t
 
 
+def peak_memory_gb():
+    """The device's peak allocation so far (GB), None where the backend does not say (CPU)."""
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use", 0) / 1e9 or None
+
+
 def c_mujoco_steps_per_s(env, states, n_steps=5000):
     """C MuJoCo steps/s from world 0 of the batched ``states``, in a model of just that
     world's objects as fixed bodies (what one would simulate in C MuJoCo: no slot template,
@@ -64,6 +70,21 @@ def c_mujoco_steps_per_s(env, states, n_steps=5000):
     data = states.data
     qpos, ctrl, xfrc = (np.asarray(x[0]) for x in (data.qpos, data.ctrl, data.xfrc_applied))
     return c_mujoco.steps_per_s(xml, qpos, ctrl, n_steps, xfrc=xfrc)
+
+
+def config_overrides(pairs):
+    """["schedule.hold_s=0.06", "after_attempt_settle_s=0.1"] -> envs.make keyword arguments,
+    each value cast to the type of the default it replaces (unknown keys: KeyError)."""
+    defaults = clutter.default_config()
+    out = {}
+    for kv in pairs:
+        key, value = kv.split("=", 1)
+        *parents, leaf = key.split(".")
+        node, target = defaults, out
+        for part in parents:
+            node, target = node[part], target.setdefault(part, {})
+        target[leaf] = type(node[leaf])(value)
+    return out
 
 
 def main():
@@ -79,12 +100,18 @@ def main():
     p.add_argument("--precision", default=numerics.PRECISION, help="matmul precision of geometry and physics (e.g. tensorfloat32)")
     p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names")
     p.add_argument("--physics", nargs="*", default=[], metavar="KEY=VALUE", help="scene.PhysicsOptions overrides, e.g. max_geom_pairs=24")
+    p.add_argument(
+        "--config", nargs="*", default=[], metavar="KEY=VALUE",
+        help="other env config overrides, dotted, e.g. after_attempt_settle_s=0.1 schedule.hold_s=0.06",
+    )
     a = p.parse_args()
     numerics.PRECISION = a.precision  # read when the env's functions are traced
     object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
     physics = {k: type(getattr(scene.PhysicsOptions(), k))(v) for k, v in (kv.split("=", 1) for kv in a.physics)}
+    overrides = config_overrides(a.config)
     env = envs.make(
-        "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks, physics=physics
+        "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks,
+        physics=physics, **overrides,
     )
     pcfg = env.planner_config()
     params = planner.default_params("idt")
@@ -135,12 +162,13 @@ def main():
             compile_s=dict(reset=c_reset, observe=c_obs, plan=c_plan, attempt=c_att),
             waited_s=waited,
             c_mujoco_attempts_per_s=c_rate / steps_per_attempt,
+            peak_gb=peak_memory_gb(),
         )
         rows.append(row)
         print(json.dumps(row), flush=True)
         if a.out:
             with open(a.out, "w") as f:
-                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, physics=physics, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
+                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, physics=physics, config=overrides, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
     print(f"{steps_per_attempt} physics steps per attempt (incl. the settle after it); {a.width}x{a.height} images")
     print("| worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
     print("|---:|---:|---:|---:|---:|---:|---:|---|---:|")

@@ -5,8 +5,10 @@
 # (CLEAR_SCENES, default 200) and bench_clutter.py at CLUTTER_WORLDS (default 4096) worlds,
 # which times only after the evaluations are done (--wait_for). The evaluations' GPU phases
 # share the card, so their wall times are upper bounds. Each eval workdir (its log inside) comes back as a tarball,
-# and the markers stay out of OUT_DIR: the device returns at most 8 files.
-#   [RUN_NO_STOP=0] [RUN_CLEAR=1] [RUN_CLUTTER=0] [CLUTTER_WORLDS=8192] bash bench/gpu_session.sh OUT_DIR
+# and the markers stay out of OUT_DIR: the device returns at most 8 files. CLUTTER_ROWS="w8192
+# ..." runs bench/gpu_clutter_sweep.sh with those rows (ROW_ARGS_*, ROW_MEM_* pass through)
+# in place of the one bench_clutter.py, timed after the evaluations too.
+#   [RUN_NO_STOP=0] [RUN_CLEAR=1] [RUN_CLUTTER=0] [CLUTTER_WORLDS=8192] [CLUTTER_ROWS=...] bash bench/gpu_session.sh OUT_DIR
 set -u
 . "$(dirname "$0")/gpu_lib.sh"
 out=${1:?output folder}
@@ -29,7 +31,12 @@ run_eval eval_paper &
 [ "${RUN_CLEAR:-0}" = 1 ] && run_eval eval_clear --config.scenes="${CLEAR_SCENES:-200}" &
 [ "${RUN_CLEAR:-0}" = 1 ] || touch "$marks/eval_clear.done"
 worlds=${CLUTTER_WORLDS:-4096}
-[ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds "$worlds" --ray_chunks $((worlds / 128)) \
+evals_done="$marks/eval_paper.done $marks/eval_paper_no_stop.done $marks/eval_clear.done"
+if [ -n "${CLUTTER_ROWS:-}" ]; then
+  ROWS=$CLUTTER_ROWS RUN_PLANNER=0 WAIT_FOR=$evals_done bash bench/gpu_clutter_sweep.sh "$out/clutter" > /dev/null 2>&1 &
+  RUN_CLUTTER=0
+fi
+[ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds "$worlds" --ray_chunks $((worlds / 32)) \
   --out "$out/bench_clutter.json" --wait_for "$marks"/{eval_paper,eval_paper_no_stop,eval_clear}.done --wait_timeout_s 500 2>&1 \
   | quiet_xla > "$out/bench_clutter.log" &
 python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/bench_planner.txt"
@@ -40,3 +47,4 @@ for name in eval_paper eval_paper_no_stop eval_clear; do
   echo "== $name"; tar xzOf "$out/$name.tgz" "$name/run.log" | grep -v -i "warp\|it/s\]\|scene/s\]" | tail -6
 done
 [ -f "$out/bench_clutter.log" ] && tail -5 "$out/bench_clutter.log"
+[ -f "$out/clutter/summary.txt" ] && cat "$out/clutter/summary.txt"

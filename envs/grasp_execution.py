@@ -93,7 +93,8 @@ class GraspInfo:
     # Body id (model.body) of what the descent's protective stop pressed into, -1 = none
     # (not blocked, or blocked by not reaching the grasp depth without a 2 mm press).
     blocked_by: jax.Array
-    # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z).
+    # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z, number
+    # of penetrating contacts (dist < 0) among those MJX kept: the solver's real load).
     trace: tuple = ()
 
 
@@ -248,7 +249,11 @@ def make_grasp_executor(
             d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(m, dd), d)
             holding = held(d, body)
             held_after_close = jnp.where(k == k_closed, holding, held_after_close)
-            return (d, q_cmd, blocked, z_stop, held_after_close, blocked_by), (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd) if record else None
+            carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by)
+            if not record:
+                return carry, None
+            penetrating = jnp.sum(d._impl.contact.dist < 0).astype(jnp.int32)
+            return carry, (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, penetrating)
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
