@@ -107,7 +107,7 @@ def main():
     a = p.parse_args()
     numerics.PRECISION = a.precision  # read when the env's functions are traced
     object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
-    physics = {k: type(getattr(scene.PhysicsOptions(), k))(v) for k, v in (kv.split("=", 1) for kv in a.physics)}
+    physics = config_overrides([f"physics.{kv}" for kv in a.physics]).get("physics", {})
     overrides = config_overrides(a.config)
     env = envs.make(
         "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks,
