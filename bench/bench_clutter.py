@@ -8,7 +8,10 @@ observe -> plan -> attempt cycle spends its time. Reference in the same run: C M
 attempts/s = steps/s / physics steps per attempt.
 
     python bench/bench_clutter.py                    # GPU: 1024 4096 worlds
-    python bench/bench_clutter.py --worlds 1 --width 64 --height 48   # a CPU smoke run
+
+GPU only: on XLA's CPU backend vmapped MJX runs pathologically slowly (jax 0.10.2, this
+repo's CPU machine: a vmapped one-world ``reset`` ran > 5 min, the same function un-vmapped
+0.6 s). On a CPU, ``bench/contact_load.py`` times attempts one world at a time.
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ sampling mask over one env holding the union of the sets).
 Scale-out: the scene keys of a chunk are sharded over a 1-D mesh of all local devices
 (``jax.shard_map``); inside a device ``lax.map`` runs ``vmap_worlds`` worlds at a time
 (0 = all of the device's worlds in one ``vmap``, the GPU setting; 1 = one by one, the CPU
-setting, since XLA's CPU backend compiles vmapped MJX steps very slowly). Multi-host:
+setting, since XLA's CPU backend runs vmapped MJX very slowly: a vmapped one-world reset
+took > 5 min against 0.6 s un-vmapped). Multi-host:
 call ``jax.distributed.initialize()`` before ``run`` (``eval.py --distributed``); the mesh
 then spans ``jax.devices()`` of all hosts, each host feeds its addressable shard, and
 process 0 writes the outputs.
