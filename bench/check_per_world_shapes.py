@@ -4,10 +4,13 @@
 One free box on a plane; two worlds whose box half-size is 2 cm and 5 cm (geom_size,
 geom_rbound, geom_aabb and body_mass replaced per world with ``Model.tree_replace`` inside the
 vmapped function). After 0.8 s each box must rest at its own half-size.
-Session 6 (CPU): 19.9 and 49.6 mm.
+Session 6 (CPU): 19.9 and 49.6 mm. ``--impl warp`` asks the same of MJX's Warp
+implementation (needs ``pip install warp-lang``; runs on a CPU too).
 
-    python bench/check_per_world_shapes.py
+    python bench/check_per_world_shapes.py [--impl warp]
 """
+
+import argparse
 
 import jax
 import jax.numpy as jnp
@@ -22,8 +25,13 @@ XML = """<mujoco><option timestep="0.004"/>
 
 
 def main():
-    mx = mjx.put_model(mujoco.MjModel.from_xml_string(XML))
-    d0 = mjx.make_data(mx)
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--impl", default="jax", choices=["jax", "warp"])
+    impl = ap.parse_args().impl
+    m = mujoco.MjModel.from_xml_string(XML)
+    mx = mjx.put_model(m, impl=impl)
+    # Warp pools contacts over all worlds (naconmax) and sizes constraints per world (njmax).
+    d0 = mjx.make_data(m, impl=impl) if impl == "jax" else mjx.make_data(m, impl=impl, naconmax=64, njmax=64)
     box = 1  # geom 0 is the plane
 
     def resting_height(half, mass):
@@ -43,7 +51,7 @@ def main():
     z = np.asarray(jax.jit(jax.vmap(resting_height))(halves, jnp.array([0.1, 0.5])))
     print("half-size (mm):", np.asarray(halves) * 1e3, " resting height (mm):", np.round(z * 1e3, 1))
     ok = np.allclose(z, np.asarray(halves), atol=1e-3)
-    print("per-world shapes honoured:", ok)
+    print(f"{impl}: per-world shapes honoured:", ok)
     raise SystemExit(0 if ok else 1)
 
 
