@@ -19,7 +19,6 @@ import argparse
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
@@ -68,7 +67,7 @@ def main():
     t_default, t_small = [], []
     for k in range(a.scenes):
         state = reset(jax.random.PRNGKey(1000 + k))
-        settled_load.append(int(jnp.sum(state.data._impl.contact.dist < 0)))
+        settled_load.append(int(ge.penetrating_contacts(state.data)))
         grasp = plan(*observe(state))
         if not bool(grasp.valid):
             continue

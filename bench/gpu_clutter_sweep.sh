@@ -29,7 +29,8 @@ share_card "$out/summary.txt"
 [ "${RUN_PLANNER:-1}" = 1 ] && python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/sweep/bench_planner.txt"
 [ "${RUN_PLANNER:-1}" = 1 ] && tail -17 "$out/sweep/bench_planner.txt" >> "$out/summary.txt"
 args_of() {
-  local row=${1#base_} custom="ROW_ARGS_${1#base_}"
+  local row=${1#base_}
+  local custom="ROW_ARGS_$row"
   if [ -n "${!custom:-}" ]; then echo "${!custom}"; return; fi
   case $row in
     tf32) echo "--worlds 4096 --ray_chunks 32 --precision tensorfloat32" ;;

@@ -36,8 +36,9 @@ if [ -n "${CLUTTER_ROWS:-}" ]; then
   ROWS=$CLUTTER_ROWS RUN_PLANNER=0 WAIT_FOR=$evals_done bash bench/gpu_clutter_sweep.sh "$out/clutter" > /dev/null 2>&1 &
   RUN_CLUTTER=0
 fi
+# shellcheck disable=SC2086  # $evals_done: one word per marker
 [ "${RUN_CLUTTER:-1}" = 1 ] && timeout "${BENCH_TIMEOUT_S:-540}" python3 bench/bench_clutter.py --worlds "$worlds" --ray_chunks $((worlds / 32)) \
-  --out "$out/bench_clutter.json" --wait_for "$marks"/{eval_paper,eval_paper_no_stop,eval_clear}.done --wait_timeout_s 500 2>&1 \
+  --out "$out/bench_clutter.json" --wait_for $evals_done --wait_timeout_s 500 2>&1 \
   | quiet_xla > "$out/bench_clutter.log" &
 python3 bench/bench_planner.py 2>&1 | quiet_xla > "$out/bench_planner.txt"
 wait

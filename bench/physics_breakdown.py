@@ -16,7 +16,6 @@ one body per object (``env.mx``), so the same script, copied there, gives the ba
 """
 
 import argparse
-import os
 import time
 
 import jax
@@ -25,6 +24,7 @@ from mujoco import mjx
 from mujoco.mjx._src import collision_driver, constraint, forward, smooth, solver
 
 import envs
+from bench_clutter import wait_for  # bench/ is on sys.path when a bench script runs
 
 
 def _smooth(m, d):
@@ -102,9 +102,7 @@ def main():
         return best / a.steps * 1e3
 
     runs = [compiled(prefix(k)) for k in range(1, len(STAGES) + 1)] + [compiled(mjx.step)]
-    t = time.perf_counter()
-    while not all(os.path.exists(p) for p in a.wait_for) and time.perf_counter() - t < a.wait_timeout_s:
-        time.sleep(1.0)  # other jobs on the card finish their timings first
+    wait_for(a.wait_for, a.wait_timeout_s)  # other jobs on the card finish their timings first
     *prefixes, step = [timed(run) for run in runs]
     rows = [(name, t - (prefixes[i - 1] if i else 0.0)) for i, ((name, _), t) in enumerate(zip(STAGES, prefixes))]
     print(f"{jax.devices()[0].device_kind}, {a.worlds} worlds, nv {env.model.nv}, ngeom {env.model.ngeom}, "
