@@ -172,7 +172,7 @@ def test_full_cycle_success_removes_the_object(cycle_results):
             successes += 1
             assert clutter.ENV_REASONS[int(info.reason)] == "ok" and float(info.lift_m) > 0.1
             assert int(seen_after) == 0 and not bool(after.present[0])  # gone from the next image
-            # Parked: floating at its parking spot after the 0.2 s settle, not falling.
+            # Parked: floating at its parking spot after the settle, not falling.
             z = float(after.data.qpos[env.handles.object_qpos[0] + 2])
             assert abs(z - scene.PARKING_HEIGHT_M) < 1e-3, z
         else:
