@@ -8,6 +8,7 @@ observe -> plan -> attempt cycle spends its time. Reference in the same run: C M
 attempts/s = steps/s / physics steps per attempt.
 
     python bench/bench_clutter.py                    # GPU: 1024 4096 worlds
+    python bench/bench_clutter.py --worlds 8192 --config physics_impl=warp   # MJX's Warp implementation
 
 GPU only: on XLA's CPU backend vmapped MJX runs pathologically slowly (jax 0.10.2, this
 repo's CPU machine: a vmapped one-world ``reset`` ran > 5 min, the same function un-vmapped
@@ -112,6 +113,10 @@ def main():
     object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
     physics = config_overrides([f"physics.{kv}" for kv in a.physics]).get("physics", {})
     overrides = config_overrides(a.config)
+    if overrides.get("physics_impl") == "warp":  # e.g. --config physics_impl=warp
+        if len(a.worlds) != 1:
+            raise SystemExit("physics_impl=warp sizes its contact pool for one world count: give one --worlds")
+        overrides.setdefault("warp_worlds", a.worlds[0])
     env = envs.make(
         "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks,
         physics=physics, **overrides,

@@ -75,6 +75,16 @@ def default_config() -> ml_collections.ConfigDict:
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
     c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
+    # MJX implementation: "jax" (the default: any backend) or "warp" (MJX's Warp
+    # implementation, for NVIDIA GPUs; needs `pip install warp-lang`; README "Clutter env").
+    # Warp pools the contacts of all worlds of a vmapped call in one list, so it must know
+    # how many worlds each call vmaps over (warp_worlds) and how many contacts a world may
+    # have (warp_contacts_per_world: contacts beyond the pool are dropped); warp_njmax caps
+    # the constraint rows of a world (the JAX model has 201).
+    c.physics_impl = "jax"
+    c.warp_worlds = 0
+    c.warp_contacts_per_world = 96
+    c.warp_njmax = 256
     c.schedule = ml_collections.ConfigDict(dataclasses.asdict(ge.GraspSchedule()))
     c.schedule.settle_s = 0.04
     return c
@@ -122,7 +132,7 @@ class ClutterEnv:
         self.model, self.handles = scene.compile_scene(
             [slotted[o] for o in template_objects], physics, [f"slot{i + 1}" for i in range(n_slots)]
         )
-        self.mx = mjx.put_model(self.model)
+        self.mx = mjx.put_model(self.model, impl=c.physics_impl)
         self._shapes = {k: jnp.asarray(v) for k, v in scene.slot_shapes(slotted).items()}
         n_template = len(objects.SLOT_TEMPLATE)
         self._slot_geoms = np.asarray(self.model.body_geomadr)[list(self.handles.object_body)][:, None] + np.arange(n_template)
@@ -140,7 +150,12 @@ class ClutterEnv:
         self._object_body = jnp.asarray(self.handles.object_body)
         # Each object's weight (N), for holding a parked slot up.
         self._weights = self._shapes["body_mass"] * float(np.linalg.norm(self.model.opt.gravity))
-        d0 = ge.place_arm(mjx.make_data(self.mx), self.handles, self.q_home, gripper.STROKE_M / 2)
+        if c.physics_impl == "warp":
+            naconmax = int(c.warp_worlds) * int(c.warp_contacts_per_world)
+            d0 = mjx.make_data(self.model, impl="warp", naconmax=naconmax, njmax=int(c.warp_njmax))
+        else:
+            d0 = mjx.make_data(self.mx)
+        d0 = ge.place_arm(d0, self.handles, self.q_home, gripper.STROKE_M / 2)
         self._d0 = scene.hold_parked(d0, self.handles, self._weights[template_objects], np.ones(n_slots, bool))
         self._rays = self._camera_rays()
 
@@ -165,6 +180,13 @@ class ClutterEnv:
             raise ValueError("image_width and image_height must be >= 8")
         if not 0 <= c.depth_hole_fraction < 1 or c.depth_noise_std_m < 0:
             raise ValueError("depth_hole_fraction must be in [0, 1) and depth_noise_std_m >= 0")
+        if c.physics_impl not in ("jax", "warp"):
+            raise ValueError(f"physics_impl must be 'jax' or 'warp', got {c.physics_impl!r}")
+        if c.physics_impl == "warp" and (int(c.warp_worlds) < 1 or int(c.warp_contacts_per_world) < 1):
+            raise ValueError(
+                "physics_impl='warp' needs warp_worlds >= 1 (the number of worlds each vmapped call "
+                "holds: it sizes the contact pool they share) and warp_contacts_per_world >= 1"
+            )
 
     def planner_config(self, **overrides) -> planner_lib.PlannerConfig:
         """The planner's configuration for this env's camera.
@@ -184,10 +206,15 @@ class ClutterEnv:
         and dof fields (``scene.SLOT_*_FIELDS``) set to its object's. Call it inside the
         per-world (vmapped) function: the result's replaced fields are then batched."""
         mx, slots = self.mx, self._check_slots(slot_object)
-        new = {k: getattr(mx, k).at[self._slot_geoms].set(self._shapes[k][slots]) for k in scene.SLOT_GEOM_FIELDS}
+        def put(field, index):
+            # reshape: the Warp model lays some fields out differently (geom_aabb (ngeom, 2, 3), not (ngeom, 6)).
+            x = getattr(mx, field)
+            return x.at[index].set(self._shapes[field][slots].reshape(x[index].shape))
+
+        new = {k: put(k, self._slot_geoms) for k in scene.SLOT_GEOM_FIELDS}
         bodies = np.asarray(self.handles.object_body)
-        new.update({k: getattr(mx, k).at[bodies].set(self._shapes[k][slots]) for k in scene.SLOT_BODY_FIELDS})
-        new.update({k: getattr(mx, k).at[self._slot_dofs].set(self._shapes[k][slots]) for k in scene.SLOT_DOF_FIELDS})
+        new.update({k: put(k, bodies) for k in scene.SLOT_BODY_FIELDS})
+        new.update({k: put(k, self._slot_dofs) for k in scene.SLOT_DOF_FIELDS})
         # The world body's subtree holds every body.
         new["body_subtreemass"] = new["body_subtreemass"].at[0].set(jnp.sum(new["body_mass"]))
         return mx.tree_replace(new)
@@ -446,7 +473,8 @@ class ClutterEnv:
         model = self.world_model(state.slot_object)
         d_after, info = self._execute(state.data, command, target, model=model)
         attempted = grasp.valid
-        d = jax.tree_util.tree_map(lambda a, b: jnp.where(attempted, a, b), d_after, state.data)
+        # Data.where, not a tree_map: under MJX-Warp the contact pool is shared by all worlds.
+        d = state.data.where(attempted, d_after)
         success = attempted & has_target & info.success
         # The attempt is over: the arm goes home open; a grasped target leaves the scene.
         d = ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2)
@@ -458,16 +486,14 @@ class ClutterEnv:
         d = d.replace(qpos=jnp.where(success, parked, d.qpos), qvel=jnp.where(success, parked_vel, d.qvel))
         held = (d.xfrc_applied[self._object_body, 2] > 0) | (success & (jnp.arange(n_slots) == target))
         d = scene.hold_parked(d, self.handles, self._weights[state.slot_object], held)
-        d = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(attempted, a, b), self._settle(model, d, self.config.after_attempt_settle_s), d
-        )
+        d = d.where(attempted, self._settle(model, d, self.config.after_attempt_settle_s))
         # MJX occasionally returns NaN mid-attempt (seen once in ~50 attempts on the CPU, a
         # pad resting on clutter after a protective stop). Such an attempt is undone and
         # reported as physics_error, never counted as a grasp outcome.
         # (Checked on the attempt's own end state too: teleporting the arm home overwrites
         # the arm's joints and could hide a NaN there.)
         physics_error = attempted & ~(_finite(d_after) & _finite(d))
-        d = jax.tree_util.tree_map(lambda a, b: jnp.where(physics_error, b, a), d, state.data)
+        d = d.where(physics_error, state.data)
         success = success & ~physics_error
         new_state = state.replace(data=d, attempts=state.attempts + 1)
         new_state = new_state.replace(present=self._present(new_state) & ~(success & (jnp.arange(state.present.shape[0]) == target_slot - 1)))
@@ -501,7 +527,9 @@ def kept_and_reference_contacts(env: ClutterEnv, state: State):
     """The contact budget's check: -> (geom pairs MJX kept in ``state``, touching or within
     1 mm; geom pairs C MuJoCo finds penetrating in the same state on the world's own model,
     ``env.mj_model``). Pairs are sorted (geom1, geom2) tuples; every reference pair should
-    be kept. One world, NumPy (not jit-able)."""
+    be kept. One world, NumPy (not jit-able); MJX's JAX implementation only."""
+    if env.config.physics_impl != "jax":
+        raise NotImplementedError("kept_and_reference_contacts reads the JAX implementation's per-world contact list")
     contact = state.data._impl.contact
     dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
     kept = {tuple(sorted((int(a), int(b)))) for a, b, dd in zip(g1, g2, dist) if dd < 1e-3}
@@ -511,6 +539,14 @@ def kept_and_reference_contacts(env: ClutterEnv, state: State):
     mujoco.mj_forward(m, d)
     reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
     return kept, reference
+
+
+def where_state(flag, new: State, old: State) -> State:
+    """``new`` where ``flag`` (a per-world bool), else ``old``. The physics state merges with
+    ``mjx.Data.where``: under MJX-Warp the contact pool is shared by all worlds of a batch
+    and must not be copied per world."""
+    rest = jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), new.replace(data=None), old.replace(data=None))
+    return rest.replace(data=old.data.where(flag, new.data))
 
 
 def _finite(d: mjx.Data):

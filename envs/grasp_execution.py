@@ -39,7 +39,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from envs import gripper, scene, ur5
+from envs import contacts, gripper, scene, ur5
 from idt_jax.numerics import full_precision
 
 REASONS = ("ok", "unreachable", "blocked", "missed", "slipped")
@@ -157,16 +157,16 @@ def place_arm(d: mjx.Data, handles: scene.SceneHandles, q, half_opening) -> mjx.
 
 def _touching(d: mjx.Data, geom_body, pad, body):
     """Whether geom ``pad`` is in contact (within 1 mm) with any geom of ``body``."""
-    # MJX's JAX implementation keeps a fixed-size contact list (inactive ones far apart).
-    g, dist = d._impl.contact.geom, d._impl.contact.dist
-    b0, b1 = geom_body[g[:, 0]], geom_body[g[:, 1]]
-    hit = ((g[:, 0] == pad) & (b1 == body)) | ((g[:, 1] == pad) & (b0 == body))
-    return jnp.any(hit & (dist < 1e-3))
+
+    def hit(g1, g2, dist, body):
+        return (((g1 == pad) & (geom_body[g2] == body)) | ((g2 == pad) & (geom_body[g1] == body))) & (dist < 1e-3)
+
+    return contacts.reduce_contacts(d, hit, "any", body)
 
 
 def penetrating_contacts(d: mjx.Data) -> jax.Array:
     """int32: how many of the contacts MJX kept penetrate (dist < 0): the ones that carry force."""
-    return jnp.sum(d._impl.contact.dist < 0).astype(jnp.int32)
+    return contacts.penetrating_count(d)
 
 
 def _site_yaw(d, site):
@@ -199,12 +199,18 @@ def make_grasp_executor(
     def _gripper_pressing(d, depth):
         """-> (any gripper geom pressed deeper than ``depth``, body id of the deepest
         such contact's other geom)."""
-        g, dist = d._impl.contact.geom, d._impl.contact.dist
-        is_gripper = jnp.any(g[:, :, None] == gripper_geoms, axis=2)  # (ncon, 2)
-        pressing = jnp.any(is_gripper, axis=1) & (dist < -depth)
-        other = jnp.where(is_gripper[:, 0], g[:, 1], g[:, 0])
-        deepest = jnp.argmin(jnp.where(pressing, dist, jnp.inf))
-        return jnp.any(pressing), geom_body[other[deepest]]
+
+        def pressing_dist(g1, g2, dist):
+            is_gripper = jnp.any(g1 == gripper_geoms) | jnp.any(g2 == gripper_geoms)
+            return jnp.where(is_gripper & (dist < -depth), dist, jnp.inf)
+
+        def other_body_at(g1, g2, dist, deepest):
+            other = jnp.where(jnp.any(g1 == gripper_geoms), g2, g1)
+            return jnp.where(pressing_dist(g1, g2, dist) == deepest, geom_body[other], -1)
+
+        deepest = contacts.reduce_contacts(d, pressing_dist, "min")
+        pressing = deepest < jnp.inf
+        return pressing, contacts.reduce_contacts(d, other_body_at, "max", deepest)
 
     def held(d, body):
         return _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)
@@ -269,7 +275,7 @@ def make_grasp_executor(
             UNREACHABLE,
             jnp.where(blocked, BLOCKED, jnp.where(success, OK, jnp.where(held_after_close, SLIPPED, MISSED))),
         ).astype(jnp.int32)
-        d_out = jax.tree_util.tree_map(lambda a, b: jnp.where(reachable, a, b), d_end, d)
+        d_out = d.where(reachable, d_end)  # Data.where: under MJX-Warp the contact pool is shared, not per world
         info = GraspInfo(
             success=success,
             reason=reason,

@@ -100,7 +100,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
 
 
 def _keep(flag, new, old):
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), new, old)
+    return clutter.where_state(flag, new, old)
 
 
 def _episode_keys(protocol, key):

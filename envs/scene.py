@@ -60,8 +60,12 @@ def forward(mx, d):
 
     Why: on XLA's CPU backend a lone ``mjx.forward`` / ``mjx.step`` at the top level of a
     jitted function ran ~1000x slower (3.5 s) than the same call inside a loop (2 ms)
-    (mujoco-mjx 3.17, jax 0.10; measured in this repo). Harmless on GPU.
+    (mujoco-mjx 3.17, jax 0.10; measured in this repo). Harmless on GPU. Not for MJX-Warp
+    Data: under vmap the trip count (read from the batched ``d.time``) is per world, which
+    would copy Warp's shared contact pool into every world.
     """
+    if hasattr(d._impl, "contact__dist"):  # MJX-Warp
+        return mjx.forward(mx, d)
     one = 1 + (d.time < -1.0).astype(jnp.int32)  # always 1, but not a compile-time constant
     return jax.lax.fori_loop(0, one, lambda _, dd: mjx.forward(mx, dd), d)
 

@@ -84,6 +84,8 @@ def test_grasp_command_maps_pixels_to_the_world(env):
         (dict(num_objects=11), "only 10 objects"),
         (dict(object_set="exp2", num_objects=14, workspace_half_extent_m=(0.1, 0.1)), "do not fit"),
         (dict(colour="red"), "unknown ur5_clutter option"),
+        (dict(physics_impl="mujoco"), "physics_impl must be"),
+        (dict(physics_impl="warp"), "needs warp_worlds >= 1"),
     ],
 )
 def test_bad_configs_raise_clear_errors(overrides, message):

@@ -1,0 +1,75 @@
+"""The clutter env on MJX's Warp implementation (``physics_impl="warp"``), on the CPU.
+
+Warp pools the contacts of all worlds of a vmapped call in one unbatched list, so every
+per-world contact question (``envs.contacts``) and every merge of two Data
+(``mjx.Data.where``) must keep worlds apart. Two worlds of dense exp2 scenes, vmapped:
+reset -> observe -> idt grasp of slot 1 -> execute. Warp's CPU kernels compile in about a
+minute the first time (cached under ~/.cache/warp after that).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("warp", reason="physics_impl='warp' needs warp-lang (pip install -e '.[warp]')")
+
+import envs  # noqa: E402
+from envs import clutter, contacts  # noqa: E402
+from idt_jax import planner  # noqa: E402
+
+WORLDS = 2
+
+
+@pytest.fixture(scope="module")
+def warp_run():
+    env = envs.make("ur5_clutter", object_set="exp2", physics_impl="warp", warp_worlds=WORLDS, image_width=160, image_height=120)
+    params = planner.default_params("idt")
+    pcfg = env.planner_config()
+
+    def cycle(key):
+        state = env.reset(key)
+        d = state.data
+        near = contacts.reduce_contacts(d, lambda g1, g2, dist: (dist < 1e-3).astype(jnp.int32), "sum")
+        depth, seg = env.observe(state)
+        grasp = planner.plan_grasp(depth, seg == 1, method="idt", params=params, config=pcfg)
+        after, info = env.execute_grasp(state, grasp, target_slot=1)
+        return state, near, contacts.penetrating_count(d), grasp, after, info, jnp.sum(env.observe(after)[1] == 1)
+
+    keys = jax.random.split(jax.random.PRNGKey(3), WORLDS)
+    return env, jax.jit(jax.vmap(cycle))(keys)
+
+
+def test_contact_questions_keep_worlds_apart(warp_run):
+    env, (state, near, penetrating, *_) = warp_run
+    pool = state.data._impl
+    n = int(np.asarray(pool.nacon)[0])
+    world, dist = np.asarray(pool.contact__worldid)[:n], np.asarray(pool.contact__dist)[:n]
+    assert pool.contact__dist.shape == (WORLDS * env.config.warp_contacts_per_world,)  # still one shared pool
+    expect_near = [int(np.sum((world == w) & (dist < 1e-3))) for w in range(WORLDS)]
+    expect_pen = [int(np.sum((world == w) & (dist < 0))) for w in range(WORLDS)]
+    assert expect_near[0] != expect_near[1]  # the scenes differ, so a mix-up would show
+    np.testing.assert_array_equal(np.asarray(near), expect_near)
+    np.testing.assert_array_equal(np.asarray(penetrating), expect_pen)
+
+
+def test_warp_scenes_settle_on_the_table(warp_run):
+    env, (state, *_) = warp_run
+    pos = np.asarray(state.data.xpos)[:, np.asarray(env.handles.object_body)]
+    assert np.all(np.abs(pos[..., 2]) < 0.003), pos  # resting on the table
+    assert np.all(np.asarray(state.placement_ok)) and np.all(np.asarray(state.present))
+
+
+def test_warp_attempt_outcomes_are_consistent(warp_run):
+    env, (state, _, _, grasp, after, info, seen_after) = warp_run
+    assert np.all(np.asarray(grasp.valid))
+    assert np.all(np.isfinite(np.asarray(after.data.qpos)))
+    assert after.data._impl.contact__dist.shape == state.data._impl.contact__dist.shape  # merges kept the pool shared
+    for w in range(WORLDS):
+        reason = clutter.ENV_REASONS[int(info.reason[w])]
+        assert bool(info.success[w]) == (reason == "ok")
+        if bool(info.success[w]):
+            assert float(info.lift_m[w]) > 0.1 and not bool(after.present[w, 0]) and int(seen_after[w]) == 0
+        else:
+            assert bool(after.present[w, 0]) and int(seen_after[w]) > 0
+    assert np.any(np.asarray(info.success)), [clutter.ENV_REASONS[int(r)] for r in np.asarray(info.reason)]
