@@ -59,13 +59,13 @@ def default_config() -> ml_collections.ConfigDict:
     c.gap_m = (0.002, 0.008)
     c.placement_candidates = 48
     c.settle_s = 0.4
-    # The two settles are idle time (no part of the success test), so they are kept short:
-    # 0.1 s here and 0.04 s at the pre-grasp pose (schedule.settle_s below) instead of 0.2 and
-    # 0.08 took an attempt from 370 to 335 physics steps. The hold after the lift
-    # (schedule.hold_s) stays at GraspSchedule's 0.12 s: it IS part of the success test (a
-    # shorter hold stopped watching before slow slips ended and raised the duckie's success by
-    # 7 points in Table 3; README "Clutter env").
-    c.after_attempt_settle_s = 0.1
+    # The settle after an attempt and the arm's settle at the pre-grasp pose
+    # (schedule.settle_s) are idle time: after_attempt_settle_s=0.1 with schedule.settle_s=0.04
+    # makes an attempt 335 physics steps instead of 370 (about 1.1x the attempt rate: the
+    # rate is linear in steps). Not the default until Table 3 is measured with it (the
+    # README's was measured with these values). The hold after the lift (schedule.hold_s) is
+    # part of the success test: shortening it raised the duckie's success by 7 points.
+    c.after_attempt_settle_s = 0.2
     c.image_width = 320
     c.image_height = 240
     c.camera_height_m = 0.65
@@ -86,7 +86,6 @@ def default_config() -> ml_collections.ConfigDict:
     c.warp_contacts_per_world = 96
     c.warp_njmax = 256
     c.schedule = ml_collections.ConfigDict(dataclasses.asdict(ge.GraspSchedule()))
-    c.schedule.settle_s = 0.04
     return c
 
 
