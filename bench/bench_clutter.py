@@ -23,7 +23,6 @@ import os
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import c_mujoco  # bench/c_mujoco.py (this script's folder is on sys.path)

@@ -23,7 +23,6 @@ process 0 writes the outputs.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import json
 import os
@@ -72,6 +71,9 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
     overrides = dict(config.env.to_dict()) if hasattr(config.env, "to_dict") else dict(config.env)
     overrides.update(setting or {})
     overrides["object_set"] = _union_object_set(config.experiments)
+    if overrides.get("physics_impl") == "warp" and not overrides.get("warp_worlds"):
+        # Warp's contact pool is sized for the worlds one vmap holds (see make_runner).
+        overrides["warp_worlds"] = int(config.vmap_worlds) or int(config.worlds_per_device)
     return clutter.make(**overrides)
 
 

@@ -33,7 +33,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from envs import gripper, objects, ur5
+from envs import contacts, gripper, objects, ur5
 
 ROBOT_BASE = (-0.45, 0.0, 0.0)
 PARKING_ORIGIN = (3.0, 3.0)  # object i parks at (3 + 0.5 i, 3, PARKING_HEIGHT_M)
@@ -64,7 +64,7 @@ def forward(mx, d):
     Data: under vmap the trip count (read from the batched ``d.time``) is per world, which
     would copy Warp's shared contact pool into every world.
     """
-    if hasattr(d._impl, "contact__dist"):  # MJX-Warp
+    if contacts.is_warp(d):
         return mjx.forward(mx, d)
     one = 1 + (d.time < -1.0).astype(jnp.int32)  # always 1, but not a compile-time constant
     return jax.lax.fori_loop(0, one, lambda _, dd: mjx.forward(mx, dd), d)

@@ -23,7 +23,7 @@ WORLDS = 2
 
 @pytest.fixture(scope="module")
 def warp_run():
-    env = envs.make("ur5_clutter", object_set="exp2", physics_impl="warp", warp_worlds=WORLDS, image_width=160, image_height=120)
+    env = envs.make("ur5_clutter", object_set="exp2", physics_impl="warp", warp_worlds=WORLDS, image_width=96, image_height=72)
     params = planner.default_params("idt")
     pcfg = env.planner_config()
 
