@@ -63,7 +63,7 @@ def default_config() -> ml_collections.ConfigDict:
     # (schedule.settle_s) are idle time: after_attempt_settle_s=0.1 with schedule.settle_s=0.04
     # makes an attempt 335 physics steps instead of 370 (about 1.1x the attempt rate: the
     # rate is linear in steps). Not the default until Table 3 is measured with it (the
-    # README's was measured with these values). The hold after the lift (schedule.hold_s) is
+    # README's Table 3 was measured with the values here). The hold after the lift (schedule.hold_s) is
     # part of the success test: shortening it raised the duckie's success by 7 points.
     c.after_attempt_settle_s = 0.2
     c.image_width = 320
@@ -76,7 +76,7 @@ def default_config() -> ml_collections.ConfigDict:
     c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
     # MJX implementation: "jax" (the default: any backend) or "warp" (MJX's Warp
-    # implementation, for NVIDIA GPUs; needs `pip install warp-lang`; README "Clutter env").
+    # implementation, for NVIDIA GPUs; needs `pip install -e '.[warp]'`; envs/README.md).
     # Warp pools the contacts of all worlds of a vmapped call in one list, so it must know
     # how many worlds each call vmaps over (warp_worlds) and how many contacts a world may
     # have (warp_contacts_per_world: contacts beyond the pool are dropped); warp_njmax caps
@@ -205,6 +205,7 @@ class ClutterEnv:
         and dof fields (``scene.SLOT_*_FIELDS``) set to its object's. Call it inside the
         per-world (vmapped) function: the result's replaced fields are then batched."""
         mx, slots = self.mx, self._check_slots(slot_object)
+
         def put(field, index):
             # reshape: the Warp model lays some fields out differently (geom_aabb (ngeom, 2, 3), not (ngeom, 6)).
             x = getattr(mx, field)
