@@ -23,6 +23,7 @@ import numpy as np
 from mujoco import mjx
 
 import envs
+from envs import contacts
 from envs import grasp_execution as ge
 from idt_jax import planner
 
@@ -67,7 +68,7 @@ def main():
     t_default, t_small = [], []
     for k in range(a.scenes):
         state = reset(jax.random.PRNGKey(1000 + k))
-        settled_load.append(int(ge.penetrating_contacts(state.data)))
+        settled_load.append(int(contacts.penetrating_count(state.data)))
         grasp = plan(*observe(state))
         if not bool(grasp.valid):
             continue

@@ -164,11 +164,6 @@ def _touching(d: mjx.Data, geom_body, pad, body):
     return contacts.reduce_contacts(d, hit, "any", body)
 
 
-def penetrating_contacts(d: mjx.Data) -> jax.Array:
-    """int32: how many of the contacts MJX kept penetrate (dist < 0): the ones that carry force."""
-    return contacts.penetrating_count(d)
-
-
 def _site_yaw(d, site):
     R = d.site_xmat[site].reshape(3, 3)
     return jnp.arctan2(R[1, 0], R[0, 0])
@@ -263,7 +258,7 @@ def make_grasp_executor(
             carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by)
             if not record:
                 return carry, None
-            return carry, (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, penetrating_contacts(d))
+            return carry, (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))

@@ -12,11 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-pytest.importorskip("warp", reason="physics_impl='warp' needs warp-lang (pip install -e '.[warp]')")
-
-import envs  # noqa: E402
-from envs import clutter, contacts  # noqa: E402
-from idt_jax import planner  # noqa: E402
+import envs
+from envs import clutter, contacts
+from idt_jax import planner
 
 WORLDS = 2
 
