@@ -1,5 +1,14 @@
-"""Evaluation statistics and reports: Wilson intervals, ``summary.json``, ``summary.md``
-(the paper's Table 3 layout) and the success-rate plot. Pure NumPy/matplotlib, no JAX."""
+"""Evaluation statistics and reports: Wilson intervals, scene-clustered and paired bootstrap
+intervals, ``summary.json``, ``summary.md`` (the paper's Table 3 layout, the paper's figures
+beside every row) and the success-rate plot. NumPy, SciPy and matplotlib, no JAX.
+
+Why two kinds of interval: the Wilson interval treats every attempt as an independent
+Bernoulli trial, but the attempts of one scene share its clutter (a hard scene fails several
+of them), so ``ci95_scenes`` resamples whole scenes (a cluster bootstrap). Methods are run on
+the same scenes, so their difference is resampled scene-wise too (``paired``): the scene's
+difficulty cancels, and the interval of a difference is narrower than the two intervals
+suggest.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +17,27 @@ from collections import OrderedDict
 
 import numpy as np
 
-# The paper's Table 3 totals (real UR5, 100 trials per experiment and method; DESIGN section 10).
+# The paper's Table 3 (real UR5): per object 10 trials per method, success %, IDT / MAF / PCA.
+PAPER_TABLE3 = {
+    "brown_brick": {"idt": 100, "maf": 90, "pca": 70},
+    "sprite_can": {"idt": 90, "maf": 80, "pca": 60},
+    "apple": {"idt": 100, "maf": 100, "pca": 60},
+    "baseball": {"idt": 100, "maf": 100, "pca": 70},
+    "plum": {"idt": 100, "maf": 100, "pca": 80},
+    "red_block": {"idt": 90, "maf": 70, "pca": 70},
+    "board_eraser": {"idt": 100, "maf": 90, "pca": 70},
+    "tomato_soup_can": {"idt": 90, "maf": 70, "pca": 70},
+    "green_box": {"idt": 90, "maf": 90, "pca": 80},
+    "yellow_duckie": {"idt": 90, "maf": 80, "pca": 60},
+    "spoon": {"idt": 90, "maf": 60, "pca": 30},
+    "banana": {"idt": 90, "maf": 40, "pca": 10},
+    "dumbbell": {"idt": 100, "maf": 40, "pca": 30},
+    "clamp": {"idt": 100, "maf": 50, "pca": 30},
+}
+PAPER_TRIALS_PER_OBJECT = 10
+# The paper's totals (100 trials per experiment and method; DESIGN section 10).
 PAPER_TOTALS = {"exp1": {"idt": 95, "maf": 87, "pca": 69}, "exp2": {"idt": 96, "maf": 72, "pca": 51}}
-# Per-object figures are given in the paper only as ranges for the large-r_f objects.
-PAPER_LARGE_RF_RANGES = {"idt": "90-100", "maf": "40-60", "pca": "10-30"}
-LARGE_RF_OBJECTS = ("spoon", "banana", "dumbbell", "clamp")
+BOOTSTRAP_RESAMPLES = 2000
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -36,47 +61,143 @@ def _rate(successes, trials):
     }
 
 
-def summarize(rows: list[dict], protocol: str, object_names) -> dict:
-    """Trial rows (see ``evaluation.trial_rows``) -> ``{"experiments": {exp: {method: {...}}}}``.
+def _ratio_of_sums(*arrays, axis=-1):
+    """sum(successes) / sum(trials) of (successes, trials) arrays; for a paired difference
+    (s_a, t_a, s_b, t_b) the first rate minus the second. Vectorised along ``axis``."""
+    rates = [np.sum(s, axis=axis) / np.maximum(np.sum(t, axis=axis), 1) for s, t in zip(arrays[::2], arrays[1::2])]
+    return rates[0] if len(rates) == 1 else rates[0] - rates[1]
 
-    Counts only attempts of scenes whose placement succeeded. ``clear`` adds
-    ``percent_cleared`` (objects removed / objects placed, over all scenes) and ``scenes``.
+
+def scene_bootstrap_interval(per_scene, resamples=BOOTSTRAP_RESAMPLES, seed=0):
+    """95% percentile interval of a success rate (or of a paired difference of two), resampling
+    whole scenes with replacement.
+
+    per_scene: a list of equal-length (n_scenes,) arrays: (successes, trials) for one rate,
+    or (successes_a, trials_a, successes_b, trials_b) for the difference of rate a and rate b
+    on the same scenes. Returns [lo, hi]; a single scene gives its own value twice (nothing
+    to resample). Percentile, not BCa: BCa is undefined when every resample agrees (a method
+    at 100% in every scene), which happens here."""
+    arrays = [np.asarray(a, np.float64) for a in per_scene]
+    value = float(_ratio_of_sums(*arrays))
+    if arrays[0].size < 2:
+        return [value, value]
+    from scipy import stats
+
+    res = stats.bootstrap(
+        arrays, _ratio_of_sums, paired=True, vectorized=True, n_resamples=resamples,
+        method="percentile", confidence_level=0.95, rng=np.random.default_rng(seed),
+    )
+    lo, hi = res.confidence_interval
+    return [float(lo), float(hi)]
+
+
+def _per_scene(rows, scenes):
+    """(successes, trials) per scene of ``scenes`` (in that order) of counted rows."""
+    index = {s: i for i, s in enumerate(scenes)}
+    succ, trials = np.zeros(len(scenes)), np.zeros(len(scenes))
+    for r in rows:
+        i = index.get(r["scene"])
+        if i is not None:
+            succ[i] += bool(r["success"])
+            trials[i] += 1
+    return succ, trials
+
+
+def _counted(rows):
+    return [r for r in rows if r["placement_ok"] and r["counted"]]
+
+
+def _pads_free(rows):
+    """The ground-truth pad check of the counted attempts that ran it: rate and counts."""
+    checked = [r for r in rows if r.get("pads_free") is not None]
+    free = sum(bool(r["pads_free"]) for r in checked)
+    return {"pads_free_rate": free / len(checked) if checked else None, "pads_checked": len(checked), "pads_free": free}
+
+
+def summarize(rows: list[dict], protocol: str, object_names) -> dict:
+    """Trial rows (see ``evaluation.trial_rows``) -> ``{"experiments": {exp: {method: {...}}},
+    "paired": {exp: {"a-b": {...}}}}``.
+
+    Counts only attempts of scenes whose placement succeeded. Per method: ``success_rate``
+    with its Wilson ``ci95`` (attempts as independent trials) and ``ci95_scenes`` (scene-
+    clustered bootstrap), ``macro_success_rate`` (mean of the per-object rates, as the paper's
+    totals are), per object the same, failure ``reasons``, ``blocked_by``, and where the rows
+    carry the ground-truth pad check, ``pads_free_rate`` and ``blocked`` split by it.
+    ``paired[exp]["a-b"]`` (the first method against each other one) is the difference of
+    the success rates on the scenes both ran, with a paired scene bootstrap ``ci95``.
+    ``clear`` adds ``percent_cleared`` (objects removed / objects placed) and ``scenes``.
     """
-    out: dict = {"protocol": protocol, "experiments": OrderedDict()}
+    out: dict = {"protocol": protocol, "experiments": OrderedDict(), "paired": OrderedDict()}
     groups: dict = OrderedDict()
     for r in rows:
         groups.setdefault(r["experiment"], OrderedDict()).setdefault(r["method"], []).append(r)
     for exp, by_method in groups.items():
         out["experiments"][exp] = OrderedDict()
         for method, rs in by_method.items():
-            good = [r for r in rs if r["placement_ok"] and r["counted"]]
+            good = _counted(rs)
             entry = _rate(sum(r["success"] for r in good), len(good))
+            scenes = sorted({r["scene"] for r in good})
+            entry["ci95_scenes"] = scene_bootstrap_interval(_per_scene(good, scenes))
             per_object = OrderedDict()
             for name in object_names:
                 of = [r for r in good if r["object"] == name]
                 if of:
                     per_object[name] = _rate(sum(r["success"] for r in of), len(of))
+                    per_object[name].update(_pads_free(of))
             entry["per_object"] = per_object
+            entry["macro_success_rate"] = (
+                float(np.mean([e["success_rate"] for e in per_object.values()])) if per_object else 0.0
+            )
             reasons: dict = {}
             for r in good:
                 reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
             entry["reasons"] = dict(sorted(reasons.items()))
+            blocked = [r for r in good if r["reason"] == "blocked"]
             blocked_by: dict = {}
-            for r in good:
-                if r["reason"] == "blocked":
-                    blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
+            for r in blocked:
+                blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
             entry["blocked_by"] = dict(sorted(blocked_by.items()))
+            entry.update(_pads_free(good))
+            if entry["pads_checked"]:
+                # Was the obstacle under a pad before the descent (planner or perception) or did
+                # it arrive during it (pushed, physics)?
+                entry["blocked_pads_free"] = {
+                    "obstacle_there": sum(r.get("pads_free") is False for r in blocked),
+                    "obstacle_arrived": sum(r.get("pads_free") is True for r in blocked),
+                }
+                entry["failures_pads_not_free"] = sum((not r["success"]) and r.get("pads_free") is False for r in good)
             entry["physics_errors"] = sum(r["reason"] == "physics_error" for r in rs if r["placement_ok"])
             entry["not_visible"] = sum(r["reason"] == "not_visible" for r in rs if r["placement_ok"])
-            scenes = {r["scene"]: r for r in rs}
-            entry["scenes"] = len(scenes)
-            entry["scenes_placement_failed"] = sum(not r["placement_ok"] for r in scenes.values())
+            all_scenes = {r["scene"]: r for r in rs}
+            entry["scenes"] = len(all_scenes)
+            entry["scenes_placement_failed"] = sum(not r["placement_ok"] for r in all_scenes.values())
             if protocol == "clear":
-                ok_scenes = [r for r in scenes.values() if r["placement_ok"]]
+                ok_scenes = [r for r in all_scenes.values() if r["placement_ok"]]
                 placed = sum(r["scene_objects"] for r in ok_scenes)
                 removed = sum(r["scene_removed"] for r in ok_scenes)
                 entry["percent_cleared"] = 100.0 * removed / placed if placed else 0.0
             out["experiments"][exp][method] = entry
+        out["paired"][exp] = paired_differences(by_method)
+    return out
+
+
+def paired_differences(by_method: dict) -> dict:
+    """``{"a-b": {"difference", "ci95", "scenes"}}`` for the first method ``a`` against each
+    other method ``b``: success rate of a minus that of b over the scenes both attempted
+    (placement ok, at least one counted attempt each), with a paired scene bootstrap."""
+    methods = list(by_method)
+    out = OrderedDict()
+    for b in methods[1:]:
+        a = methods[0]
+        good_a, good_b = _counted(by_method[a]), _counted(by_method[b])
+        scenes = sorted({r["scene"] for r in good_a} & {r["scene"] for r in good_b})
+        arrays = _per_scene(good_a, scenes) + _per_scene(good_b, scenes)
+        diff = float(_ratio_of_sums(*arrays)) if scenes else 0.0
+        out[f"{a}-{b}"] = {
+            "difference": diff,
+            "ci95": scene_bootstrap_interval(arrays) if scenes else [0.0, 0.0],
+            "scenes": len(scenes),
+        }
     return out
 
 
@@ -87,30 +208,65 @@ def _cell(e):
     return f"{100 * e['success_rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] ({e['trials']})"
 
 
+def _paper_cell(values: dict, methods) -> str:
+    return " / ".join(str(values[m]) if m in values else "-" for m in methods)
+
+
 def markdown(summary: dict, title: str = "") -> str:
     """Table 3 layout: one table per experiment, objects x methods, success % with the 95%
-    Wilson interval and the trial count, the totals row, and the paper's totals beside."""
+    Wilson interval and the trial count, the paper's figures for the same object (methods in
+    the table's order) in the last column, the totals (micro: all attempts; macro: the mean
+    of the per-object rates, as the paper's totals are; the scene-clustered interval), and
+    the paired differences."""
     lines = [f"# {title or 'Evaluation'} (protocol `{summary['protocol']}`)", ""]
+    paper_protocol = summary["protocol"] == "paper"
     for exp, by_method in summary["experiments"].items():
         methods = list(by_method)
-        lines += [f"## {exp}", "", "| object | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+        paper_col = paper_protocol and any(m in PAPER_TOTALS["exp1"] for m in methods)
+        head = "| object | " + " | ".join(methods) + " |"
+        if paper_col:
+            head += f" paper ({' / '.join(methods)}) |"
+        lines += [f"## {exp}", "", head, "|---|" + "---|" * (len(methods) + paper_col)]
         objects = []
         for e in by_method.values():
             objects += [o for o in e["per_object"] if o not in objects]
         for o in objects:
-            lines.append(f"| {o} | " + " | ".join(_cell(by_method[m]["per_object"].get(o)) for m in methods) + " |")
-        lines.append("| **total** | " + " | ".join(f"**{_cell(by_method[m])}**" for m in methods) + " |")
+            row = f"| {o} | " + " | ".join(_cell(by_method[m]["per_object"].get(o)) for m in methods) + " |"
+            if paper_col:
+                row += f" {_paper_cell(PAPER_TABLE3[o], methods) if o in PAPER_TABLE3 else '-'} |"
+            lines.append(row)
+        total = "| **total** | " + " | ".join(f"**{_cell(by_method[m])}**" for m in methods) + " |"
+        macro = "| macro (mean of objects) | " + " | ".join(
+            f"{100 * by_method[m]['macro_success_rate']:.1f}" for m in methods
+        ) + " |"
+        scenes = "| scene-clustered 95% | " + " | ".join(
+            "[{:.1f}, {:.1f}]".format(*(100 * x for x in by_method[m]["ci95_scenes"])) for m in methods
+        ) + " |"
+        paper = PAPER_TOTALS.get(exp)
+        if paper_col:
+            total += f" **{_paper_cell(paper, methods)}** |" if paper else " - |"
+            macro += " |"
+            scenes += " |"
+        lines += [total, macro, scenes]
+        if any(by_method[m].get("pads_free_rate") is not None for m in methods):
+            lines.append("| pads free before descent % | " + " | ".join(
+                f"{100 * by_method[m]['pads_free_rate']:.1f}" if by_method[m].get("pads_free_rate") is not None else "-"
+                for m in methods
+            ) + " |" + (" |" if paper_col else ""))
         if summary["protocol"] == "clear":
             lines.append("| percent cleared | " + " | ".join(f"{by_method[m]['percent_cleared']:.1f}" for m in methods) + " |")
-        paper = PAPER_TOTALS.get(exp)
-        if paper and summary["protocol"] == "paper":
-            lines.append("| paper (real UR5, 100 trials) | " + " | ".join(str(paper.get(m, "-")) for m in methods) + " |")
         lines.append("")
-    if summary["protocol"] == "paper":
+        pairs = summary.get("paired", {}).get(exp, {})
+        if pairs:
+            lines += ["| paired difference | points | 95% (paired scene bootstrap) | scenes |", "|---|---|---|---|"]
+            for name, p in pairs.items():
+                lo, hi = p["ci95"]
+                lines.append(f"| {name} | {100 * p['difference']:+.1f} | [{100 * lo:+.1f}, {100 * hi:+.1f}] | {p['scenes']} |")
+            lines.append("")
+    if paper_protocol:
         lines += [
-            "Success % [95% Wilson interval] (trials). The paper gives per-object figures only as",
-            "ranges for " + ", ".join(LARGE_RF_OBJECTS) + ": "
-            + ", ".join(f"{m} {r}%" for m, r in PAPER_LARGE_RF_RANGES.items()) + ".",
+            "Success % [95% Wilson interval] (trials). Paper: Table 3 of Kim, Jo, Song (2021), a real UR5,",
+            f"{PAPER_TRIALS_PER_OBJECT} trials per object and method (totals: 100 per experiment and method).",
             "",
         ]
     return "\n".join(lines)

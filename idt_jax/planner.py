@@ -16,7 +16,10 @@
 * ``pca``: mask centroid, closing across the minor axis (branch 2).
 
 Then, for every method: the width is the object's extent along the closing line (mask
-pixels within half a finger pad of that line) plus clearance, capped at the stroke; when the
+pixels within half a finger pad of that line) plus clearance, capped at the stroke, and the
+grasp point moves along the closing line to the middle of that chord (a parallel gripper
+closes symmetrically about its tool centre point: about any other point one pad would land
+on the object); when the
 object is wider than the stroke along the chosen angle, the planner takes the nearest other
 direction its tile shows free (pca: none) and otherwise returns ``valid=False`` with reason
 ``too_wide``; extents are measured on the pixels back-projected with their own depths, so
@@ -72,7 +75,8 @@ class Grasp:
     """A planned parallel-jaw grasp in image coordinates (all fields are arrays).
 
     Attributes:
-      u, v: grasp centre, pixels (float).
+      u, v: grasp centre (the tool centre point), pixels (float): the method's grasp point
+        moved along the closing line to the middle of the object's chord there.
       angle: closing direction, radians from +u towards -v, wrapped to [-pi/2, pi/2).
       width: opening to command, metres (extent along the closing line + clearance, capped
         at the stroke).
@@ -469,21 +473,23 @@ def _free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
     return jnp.zeros(p, bool).at[jnp.asarray(cls)].set(pair_free)
 
 
-def _strip_extent(xs, ys, mask, center, angle, half_width, pixel_size):
-    """Extent of mask points along the line through ``center`` at image ``angle``, counting
-    points within ``half_width`` of that line (the finger pads' footprint).
+def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
+    """The object's chord along the line through ``center`` at image ``angle``: where its
+    mask points within ``half_width`` of that line (the finger pads' footprint) begin and
+    end along it, metres from ``center`` -> (lo, hi), lo <= hi; (0, 0) when none is.
 
     ``xs``, ``ys`` are the pixels back-projected onto the camera's x-y plane (metres, from
     each pixel's own depth), so the side walls a perspective camera sees of a tall object
-    land where the walls are instead of widening the object; ``pixel_size`` (metres) is
-    added for the width of the end pixels."""
+    land where the walls are instead of widening the object; half of ``pixel_size``
+    (metres) is added at each end for the width of the end pixels."""
     d = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
     du, dv = xs - center[0], ys - center[1]
     along = du * d[0] + dv * d[1]
     across = -du * d[1] + dv * d[0]
     sel = mask & (jnp.abs(across) <= half_width)
     lo, hi = _masked_min_max(along, sel)
-    return jnp.where(jnp.any(sel), hi - lo + pixel_size, 0.0)
+    some = jnp.any(sel)
+    return jnp.where(some, lo - 0.5 * pixel_size, 0.0), jnp.where(some, hi + 0.5 * pixel_size, 0.0)
 
 
 def _divided_candidates(x, y, mask, box, config, s, pixel):
@@ -719,13 +725,20 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
         candidates = jnp.concatenate([angle[None], camera_lib.wrap_half_pi(cls + rot)])
         allowed = jnp.concatenate([jnp.ones(1, bool), free_classes])
     half_pad_m = 0.5 * config.finger_width_m
-    extents = jax.vmap(lambda a: _strip_extent(xs, ys, m_w, center_m, a, half_pad_m, m_per_sample))(candidates)
+    chord_lo, chord_hi = jax.vmap(lambda a: _strip_chord(xs, ys, m_w, center_m, a, half_pad_m, m_per_sample))(candidates)
+    extents = chord_hi - chord_lo
     fits = allowed & (extents < config.gripper_stroke_m)
     turn = jnp.abs(camera_lib.wrap_half_pi(candidates - angle))
     choice = jnp.argmin(jnp.where(fits, turn, jnp.inf))
     angle = candidates[choice]
     extent_m = extents[choice]
     width = jnp.minimum(extent_m + config.width_clearance_m, config.gripper_stroke_m)
+    # The pads close symmetrically about the grasp point: it moves along the closing line to
+    # the middle of the chord, so that each pad lands clearance / 2 outside the object. (An
+    # opening of extent + clearance about a point off that middle puts a pad on the object.)
+    shift_m = 0.5 * (chord_lo[choice] + chord_hi[choice])
+    closing_uv = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
+    center = center + shift_m * closing_uv * jnp.stack([k.fx, k.fy]) / top_depth
     grasp_depth = top_depth + insertion_depth(jnp.where(background > 0, background - top_depth, 0.0), config)
     grasp_depth = jnp.where(background > 0, jnp.minimum(grasp_depth, background - config.table_clearance_m), grasp_depth)
 

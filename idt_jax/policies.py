@@ -70,10 +70,16 @@ def make(name: str, context: PolicyContext) -> Policy:
 
 
 def best_of(grasps: planner.Grasp) -> planner.Grasp:
-    """The valid grasp of highest quality among a leading axis of candidates (the first
-    candidate, invalid, when none is valid)."""
+    """The valid grasp of highest quality among a leading axis of candidates.
+
+    When none is valid, the first candidate whose object is present (reason other than
+    ``empty_mask``), so the reported reason is that object's, not an absent id's; the first
+    candidate when every mask is empty."""
     score = jnp.where(grasps.valid, grasps.quality, -jnp.inf)
-    i = jnp.argmax(score)
+    present = grasps.reason != planner.REASON["empty_mask"]
+    i = jnp.where(
+        jnp.any(grasps.valid), jnp.argmax(score), jnp.where(jnp.any(present), jnp.argmax(present), 0)
+    )
     return jax.tree_util.tree_map(lambda x: x[i], grasps)
 
 

@@ -210,9 +210,15 @@ def test_large_free_space_shapes_are_divided_and_grasped_on_the_mask(mask):
     u, v = int(round(float(g.u))), int(round(float(g.v)))
     near = mask[v - 2 : v + 3, u - 2 : u + 3]
     assert near.any(), "grasp point is off the object"
-    # The pca baseline grasps the centroid, which for these shapes is off the object.
+    # The pca baseline closes on the line through the centroid (off the object for these
+    # shapes), centred on the object's chord there.
     p = planner.plan_grasp(scene(mask), mask, method="pca")
-    assert not mask[int(round(float(p.v))), int(round(float(p.u)))]
+    vs, us = np.nonzero(mask)
+    cu, cv = us.mean(), vs.mean()
+    assert not mask[int(round(cv)), int(round(cu))]
+    a = float(p.angle)
+    off_line = -(float(p.u) - cu) * math.sin(a) - (float(p.v) - cv) * math.cos(a)
+    assert abs(off_line) < 0.5, off_line
 
 
 def test_gq_prefers_deeper_surroundings():
@@ -244,7 +250,10 @@ def test_maf_baseline_grasps_the_box_centre():
     g = planner.plan_grasp(scene(mask), mask, method="maf")
     v, u = np.nonzero(mask)
     assert int(g.branch) == planner.BRANCH_BASELINE
-    assert abs(float(g.u) - (u.min() + u.max()) / 2) < 1 and abs(float(g.v) - (v.min() + v.max()) / 2) < 1
+    # On the closing line through the box centre (moved along it to the middle of the chord).
+    a = float(g.angle)
+    du, dv = float(g.u) - (u.min() + u.max()) / 2, float(g.v) - (v.min() + v.max()) / 2
+    assert abs(-du * math.sin(a) - dv * math.cos(a)) < 1
     assert min(abs(math.degrees(float(g.angle)) - a) for a in (-90, -45, 0, 45)) < 1e-3
 
 
@@ -481,3 +490,79 @@ def test_width_of_a_tall_object_ignores_the_perspective_side_wall():
             g = planner.plan_grasp(depth, mask, method=method, config=cfg)
             assert bool(g.valid), (method, g.reason_name())
             assert abs(float(g.width) - (0.066 + cfg.width_clearance_m)) < 0.006, (method, uv, float(g.width))
+
+
+# ---------------------------------------------------------------------------------------
+# Pad clearance: a parallel gripper closes symmetrically about its grasp point
+
+
+def two_pieces(cu, cv, r, gap):
+    """Two discs side by side, one mask (a segmenter's object in two pieces)."""
+    return disc(cu - r - gap / 2, cv, r) | disc(cu + r + gap / 2 + 6, cv + 8, r * 0.7)
+
+
+def t_shape(cu, cv, bar, stem, thick, rot_deg):
+    along, across = frame(cu, cv, rot_deg)
+    return ((np.abs(along) < bar / 2) & (np.abs(across) < thick / 2)) | (
+        (np.abs(along) < thick / 2) & (across >= 0) & (across < stem)
+    )
+
+
+def pad_overlaps(g, depth, mask, cfg=CFG):
+    """NumPy reference: how many object pixels lie inside the two pad footprints of grasp
+    ``g`` at its opening (each pad ``finger_thickness_m`` thick along the closing line,
+    ``finger_width_m`` across it, its inner face at half the opening from the grasp point),
+    with every pixel back-projected at its own depth."""
+    k = cfg.intrinsics
+    v, u = np.nonzero(mask)
+    d = depth[v, u].astype(np.float64)
+    x, y = (u - k.cx) * d / k.fx, (v - k.cy) * d / k.fy
+    top = float(np.min(d))
+    cx, cy = (float(g.u) - k.cx) * top / k.fx, (float(g.v) - k.cy) * top / k.fy
+    a = float(g.angle)
+    along = (x - cx) * math.cos(a) - (y - cy) * math.sin(a)
+    across = (x - cx) * math.sin(a) + (y - cy) * math.cos(a)
+    half = float(g.width) / 2
+    in_strip = np.abs(across) <= cfg.finger_width_m / 2
+    in_pad = (np.abs(along) >= half) & (np.abs(along) <= half + cfg.finger_thickness_m)
+    return int(np.sum(in_strip & in_pad))
+
+
+OFF_CHORD_SHAPES = {
+    "C": c_shape(320, 240, 90, 20, 20.0),
+    "L": l_shape(280, 200, 80, 60, 22, -15.0),
+    "banana": banana(320, 300, 110, 28, 110, 90.0),
+    "two_pieces": two_pieces(320, 240, 18, 6),
+    "T": t_shape(320, 230, 80, 50, 18, 30.0),
+    "wedge": (np.abs(frame(320, 240, 10.0)[1]) < 0.5 * (frame(320, 240, 10.0)[0] + 30)) & (np.abs(frame(320, 240, 10.0)[0]) < 30),
+}
+
+
+@pytest.mark.parametrize("method", planner.METHODS)
+@pytest.mark.parametrize("shape", sorted(OFF_CHORD_SHAPES))
+def test_pads_clear_the_object_when_the_grasp_point_is_off_the_chord_middle(method, shape):
+    mask = OFF_CHORD_SHAPES[shape]
+    depth = scene(mask)
+    g = planner.plan_grasp(depth, mask, method=method)
+    if not bool(g.valid):  # e.g. too wide along every free direction: nothing is commanded
+        assert g.reason_name() in ("too_wide", "no_free_space"), g.reason_name()
+        return
+    assert pad_overlaps(g, depth, mask) == 0
+    # The opening is the chord plus the clearance: the pads are not opened wider than needed.
+    assert float(g.width) <= CFG.gripper_stroke_m + 1e-6
+
+
+def test_best_of_reports_the_present_objects_reason():
+    from idt_jax import policies
+
+    seg = np.zeros((H, W), np.int32)
+    seg[200:203, 300:302] = 3  # 6 pixels: too small to plan, and the only object
+    depth = np.where(seg > 0, TOP, TABLE).astype(np.float32)
+    g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=4))
+    assert not bool(g.valid) and g.reason_name() == "mask_too_small"
+    empty = policies.best_of(planner.plan_scene(depth, np.zeros_like(seg), method="pca", max_objects=4))
+    assert g.reason_name() != empty.reason_name() == "empty_mask"
+    seg[100:160, 100:140] = 2  # a plannable object beside it: it wins
+    depth = np.where(seg > 0, TOP, TABLE).astype(np.float32)
+    g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=4))
+    assert bool(g.valid) and 100 <= float(g.u) <= 140

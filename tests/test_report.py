@@ -1,0 +1,94 @@
+"""Evaluation statistics (envs/report.py) on hand-made trial rows: bootstrap intervals
+against cases whose resampling distribution is known exactly, the paper's Table 3 beside
+every object row. No JAX, no MJX: fast."""
+
+import numpy as np
+import pytest
+
+from envs import report
+
+
+def test_scene_bootstrap_matches_the_exact_resampling_distribution():
+    # 20 scenes of one attempt, 10 successes: a resample's rate is Binomial(20, 0.5) / 20,
+    # whose 2.5% and 97.5% quantiles are 6/20 and 14/20 (CDF 0.021 at 5, 0.058 at 6; 0.942 at
+    # 13, 0.979 at 14).
+    succ, trials = np.r_[np.ones(10), np.zeros(10)], np.ones(20)
+    lo, hi = report.scene_bootstrap_interval((succ, trials), resamples=20000)
+    assert (lo, hi) == pytest.approx((0.30, 0.70))
+    # Two scenes, 1/1 and 0/1: resamples give 1, 0.5, 0 with probabilities 1/4, 1/2, 1/4.
+    assert report.scene_bootstrap_interval((np.array([1.0, 0.0]), np.ones(2))) == pytest.approx([0.0, 1.0])
+    # Nothing to resample.
+    assert report.scene_bootstrap_interval((np.array([2.0]), np.array([3.0]))) == pytest.approx([2 / 3, 2 / 3])
+
+
+def test_paired_bootstrap_of_a_difference():
+    # Method a succeeds in all 10 scenes, b fails in one: a resample's difference is
+    # Binomial(10, 0.1) / 10: 2.5% quantile 0, 97.5% quantile 0.3 (CDF 0.930 at 2, 0.987 at 3).
+    ones = np.ones(10)
+    b = ones.copy()
+    b[3] = 0
+    lo, hi = report.scene_bootstrap_interval((ones, ones, b, ones), resamples=20000)
+    assert (lo, hi) == pytest.approx((0.0, 0.3))
+    # Identical methods: no difference in any resample.
+    assert report.scene_bootstrap_interval((b, ones, b, ones)) == pytest.approx([0.0, 0.0])
+
+
+def rows_for(method, per_scene, objects=("apple", "banana"), experiment="exp2"):
+    """Trial rows: per_scene[s] = list of successes of the scene's attempts."""
+    rows = []
+    for s, outcomes in enumerate(per_scene):
+        for t, ok in enumerate(outcomes):
+            rows.append(
+                dict(experiment=experiment, method=method, scene=s, attempt=t, object=objects[t % len(objects)],
+                     success=bool(ok), reason="ok" if ok else "blocked", blocked_by="none" if ok else "other_object",
+                     counted=True, placement_ok=True, scene_objects=len(outcomes), scene_removed=int(sum(outcomes)),
+                     pads_free=bool(ok or t % 2))
+            )
+    return rows
+
+
+def test_clustered_interval_is_wider_than_wilson_for_all_or_nothing_scenes():
+    # 40 scenes of 5 attempts, each scene all successes or all failures: 200 attempts but
+    # only 40 independent outcomes.
+    rows = rows_for("idt", [[s % 2] * 5 for s in range(40)])
+    e = report.summarize(rows, "paper", ("apple", "banana"))["experiments"]["exp2"]["idt"]
+    wilson = e["ci95"][1] - e["ci95"][0]
+    scenes = e["ci95_scenes"][1] - e["ci95_scenes"][0]
+    assert e["success_rate"] == pytest.approx(0.5)
+    assert scenes > 1.8 * wilson, (scenes, wilson)
+
+
+def test_summary_macro_rate_pairs_and_pad_checks():
+    # idt: apple always, banana never; maf: the same scenes, apple only in even scenes.
+    idt = rows_for("idt", [[1, 0, 1] for _ in range(6)])
+    maf = rows_for("maf", [[s % 2 == 0, 0, s % 2 == 0] for s in range(6)])
+    summary = report.summarize(idt + maf, "paper", ("apple", "banana"))
+    e = summary["experiments"]["exp2"]["idt"]
+    assert e["per_object"]["apple"]["success_rate"] == 1.0 and e["per_object"]["banana"]["success_rate"] == 0.0
+    assert e["success_rate"] == pytest.approx(12 / 18)
+    assert e["macro_success_rate"] == pytest.approx(0.5)  # (1 + 0) / 2, not 12 / 18
+    pair = summary["paired"]["exp2"]["idt-maf"]
+    assert pair["difference"] == pytest.approx(12 / 18 - 6 / 18) and pair["scenes"] == 6
+    assert pair["ci95"][0] <= pair["difference"] <= pair["ci95"][1]
+    # Pad check: failures at attempt 1 had pads_free True (t odd): the obstacle arrived.
+    assert e["pads_checked"] == 18 and e["blocked_pads_free"] == {"obstacle_there": 0, "obstacle_arrived": 6}
+    assert summary["experiments"]["exp2"]["maf"]["blocked_pads_free"]["obstacle_there"] == 6
+
+
+def test_markdown_quotes_the_paper_per_object():
+    rows = rows_for("idt", [[1, 1]] * 3, objects=("brown_brick", "clamp"), experiment="exp1")
+    rows += rows_for("pca", [[1, 0]] * 3, objects=("brown_brick", "clamp"), experiment="exp1")
+    md = report.markdown(report.summarize(rows, "paper", ("brown_brick", "clamp")))
+    brick = next(line for line in md.splitlines() if line.startswith("| brown_brick"))
+    clamp = next(line for line in md.splitlines() if line.startswith("| clamp"))
+    assert brick.rstrip().endswith("| 100 / 70 |") and clamp.rstrip().endswith("| 100 / 30 |")
+    assert "**95 / 69**" in md  # exp1 totals, methods in the table's order
+    assert "idt-pca" in md and "range" not in md
+    assert set(report.PAPER_TABLE3) == set(__import__("envs.objects", fromlist=["OBJECTS"]).OBJECTS)
+
+
+def test_paper_exp1_totals_are_the_mean_of_its_ten_objects():
+    from envs import objects
+
+    for m, total in report.PAPER_TOTALS["exp1"].items():
+        assert np.mean([report.PAPER_TABLE3[o][m] for o in objects.OBJECT_SETS["exp1"]]) == total
