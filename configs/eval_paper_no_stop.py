@@ -1,10 +1,11 @@
-"""``eval_paper.py`` with a plain position-controlled arm: no protective stop on contact.
+"""``eval_paper.py`` with a plain position-controlled arm (``schedule.stop = "none"``).
 
-The default robot model stops its descent where a pad or the palm presses 2 mm into
-anything (``blocked``), as a force-limited arm does. The paper does not say its UR5 did; a
-position-controlled arm drives on to the grasp depth, pushing whatever is under a finger,
-then closes and lifts. Comparing the two runs says how much of the simulated success
-depends on that modelling choice (the same scenes, seeds and methods).
+The default arm is a force-limited UR5: its protective stop ends the descent when the tool
+force against the approach passes 150 N (``blocked``). A position-controlled arm without
+that stop drives on to the grasp depth, pushing whatever is under a finger, then closes
+and lifts. Comparing the runs says how much of the simulated success depends on the arm
+model (the same scenes, seeds and methods); docs/results.md has the three arm models side
+by side.
 """
 
 import ml_collections
@@ -15,5 +16,5 @@ from configs import eval_paper
 def get_config():
     c = eval_paper.get_config()
     c.workdir = "workdirs/eval_paper_no_stop"
-    c.env.schedule = ml_collections.ConfigDict({"protective_stop": False})
+    c.env.schedule = ml_collections.ConfigDict({"stop": "none"})
     return c

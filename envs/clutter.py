@@ -109,6 +109,9 @@ class StepInfo:
     sim_time_s: jax.Array
     blocked_by: jax.Array  # index into BLOCKED_BY (0 = none: not blocked, or did not reach depth)
     tcp: jax.Array  # (3,) world TCP position commanded for the grasp, metres
+    # Ground truth before the descent: both pads at the commanded pose and opening overlap
+    # nothing in the scene (grasp_execution.make_pad_check).
+    pads_free: jax.Array
 
 
 class ClutterEnv:
@@ -137,6 +140,7 @@ class ClutterEnv:
         self._slot_geoms = np.asarray(self.model.body_geomadr)[list(self.handles.object_body)][:, None] + np.arange(n_template)
         self._slot_dofs = np.asarray(self.handles.object_dof)[:, None] + np.arange(6)
         self._execute = ge.make_grasp_executor(self.mx, self.handles, self.schedule)
+        self._pads_free = ge.make_pad_check(self.mx, self.handles, self.schedule)
         self.intrinsics = camera_lib.Intrinsics().scaled(c.image_width, c.image_height)
         self.T_world_camera = camera_lib.look_down_extrinsics(jnp.array([0.0, 0.0, c.camera_height_m]))
         self.q_home = jnp.asarray(ge.home_configuration())
@@ -456,6 +460,12 @@ class ClutterEnv:
         z = jnp.maximum(pose.position[2] - self.config.grasp_depth_offset_m, self.config.min_grasp_height_m)
         return ge.GraspCommand(pose.position[0], pose.position[1], z, pose.yaw, grasp.width)
 
+    def pads_free(self, state: State, command: ge.GraspCommand, model=None):
+        """bool: both pads at ``command``'s pose and opening overlap nothing in ``state``'s
+        scene (ground truth, before any motion; ``grasp_execution.make_pad_check``)."""
+        model = self.world_model(state.slot_object) if model is None else model
+        return self._pads_free(state.data, command, model=model)
+
     @full_precision
     def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None):
         """Executes ``grasp``; target = the object under the grasp centre unless given.
@@ -471,6 +481,7 @@ class ClutterEnv:
         target_obj = state.slot_object[target]
         command = self.grasp_command(grasp)
         model = self.world_model(state.slot_object)
+        pads_free = self.pads_free(state, command, model)
         d_after, info = self._execute(state.data, command, target, model=model)
         attempted = grasp.valid
         # Data.where, not a tree_map: under MJX-Warp the contact pool is shared by all worlds.
@@ -519,6 +530,7 @@ class ClutterEnv:
             sim_time_s=jnp.where(attempted, info.sim_time_s, 0.0),
             blocked_by=blocked_by,
             tcp=jnp.stack([command.x, command.y, command.z]),
+            pads_free=pads_free,
         )
         return new_state, step_info
 

@@ -148,13 +148,24 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                         v=round(float(a.v[s, t]), 2),
                         angle=round(float(a.angle[s, t]), 4),
                         width=round(float(a.width[s, t]), 4),
+                        depth=round(float(a.grasp_depth[s, t]), 4),
                         quality=round(float(a.quality[s, t]), 4),
                         branch=int(a.branch[s, t]),
                     ),
                     tcp_xyz=[round(float(x), 4) for x in np.asarray(a.tcp[s, t])],
+                    # Ground-truth pad check of an attempt that was commanded (None where the
+                    # arm never moved: no valid grasp, no IK solution, undone physics).
+                    pads_free=bool(a.pads_free[s, t]) if _commanded(a.reason[s, t], counted[s, t]) else None,
                 )
             )
     return rows
+
+
+_NOT_COMMANDED = {clutter.ENV_REASONS.index(r) for r in ("unreachable", "invalid_grasp", "physics_error")}
+
+
+def _commanded(reason, counted) -> bool:
+    return bool(counted) and int(reason) not in _NOT_COMMANDED
 
 
 _RUNNERS: dict = {}

@@ -13,15 +13,31 @@ command -> position-servo targets.
 
 An attempt: the arm is placed at the pre-grasp pose above the target, fingers open (it
 reaches there through free space above the clutter: that transit is not simulated); then,
-in simulated time, settle, descend along a straight vertical line (guarded: the descent
-stops where a pad or the palm presses ``stop_penetration_m`` into anything, as a
-force-limited robot stops on contact), dwell, close, lift, hold. Failure reasons:
+in simulated time, settle, descend along a straight vertical line (guarded, see the arm
+models below), dwell, close, lift, hold.
+
+Arm models (``GraspSchedule.stop``), a physical specification, chosen before any Table 3:
+
+- ``"force"`` (the default): the UR5's protective stop. A UR estimates the force its tool
+  exerts from its joint torques and stops when it exceeds the safety configuration's force
+  limit. Here the same quantity is read from the simulation: the generalised constraint
+  forces on the six arm joints (``qfrc_constraint``: the contacts on pads and palm as the
+  joints feel them) mapped to a wrench at the TCP through the arm's Jacobian; the descent
+  stops when its component against the approach (world +z) exceeds ``stop_force_n``,
+  150 N, the force limit of the CB3 safety configuration's default preset (the value and
+  its sources: docs/physics.md). Sideways contact (a pad brushing a light object aside)
+  loads the TCP across the approach and does not stop it.
+- ``"penetration"``: stops where a pad or the palm presses ``stop_penetration_m`` into
+  anything, whatever the direction (a contact sensor on the fingers, not a UR feature).
+- ``"none"``: a plain position-controlled arm that drives to the grasp depth whatever is
+  under the fingers (the servos push as hard as their gains allow), then closes and lifts.
+
+Failure reasons:
 
 - ``unreachable``: no IK solution for the pre-grasp, grasp or lift pose (nothing moves);
-- ``blocked``: the guarded descent stopped, or after the dwell the TCP is still more than
-  ``block_tolerance_m`` above the grasp depth; the gripper then lifts without closing
-  (only with ``GraspSchedule.protective_stop``, the default; without it the arm drives on
-  and closes wherever it got to);
+- ``blocked`` (``force`` and ``penetration`` only): the guarded descent stopped, or after
+  the dwell the TCP is still more than ``block_tolerance_m`` above the grasp depth; the
+  gripper then lifts without closing;
 - ``slipped``: both pads touched the target when closing ended, but not at the end;
 - ``missed``: anything else that is not a success (closed on air or on another object).
 
@@ -43,6 +59,7 @@ from envs import contacts, gripper, scene, ur5
 from idt_jax.numerics import full_precision
 
 REASONS = ("ok", "unreachable", "blocked", "missed", "slipped")
+STOP_MODELS = ("force", "penetration", "none")
 OK, UNREACHABLE, BLOCKED, MISSED, SLIPPED = range(len(REASONS))
 HOME_TCP = (-0.25, -0.40, 0.40)  # world; outside the camera's view of the workspace
 
@@ -60,13 +77,18 @@ class GraspSchedule:
     approach_height_m: float = 0.12  # pre-grasp TCP height above the grasp point
     lift_height_m: float = 0.18
     min_lift_m: float = 0.10
-    stop_penetration_m: float = 0.002
     block_tolerance_m: float = 0.008
     control_substeps: int = 2  # physics steps per IK / servo update
-    # True: a force-limited robot that stops its descent on contact (``blocked``). False: a
-    # plain position-controlled arm that drives to the grasp depth whatever is under the
-    # fingers (the servos push as hard as their gains allow), then closes and lifts.
-    protective_stop: bool = True
+    # The arm model (module docstring): "force", "penetration" or "none".
+    stop: str = "force"
+    stop_force_n: float = 150.0  # "force": the TCP force limit, newtons
+    stop_penetration_m: float = 0.002  # "penetration": the press depth that stops, metres
+
+    def __post_init__(self):
+        if self.stop not in STOP_MODELS:
+            raise ValueError(f"GraspSchedule.stop must be one of {STOP_MODELS}, got {self.stop!r}")
+        if not self.stop_force_n > 0 or not self.stop_penetration_m > 0:
+            raise ValueError("GraspSchedule.stop_force_n and stop_penetration_m must be > 0")
 
     def phase_ends(self):
         ends = np.cumsum([self.settle_s, self.descend_s, self.dwell_s, self.close_s, self.lift_s, self.hold_s])
@@ -90,11 +112,13 @@ class GraspInfo:
     reason: jax.Array  # int32 index into REASONS
     lift_m: jax.Array  # how far the target rose, metres
     sim_time_s: jax.Array
-    # Body id (model.body) of what the descent's protective stop pressed into, -1 = none
-    # (not blocked, or blocked by not reaching the grasp depth without a 2 mm press).
+    # Body id (model.body) of what the descent's protective stop pressed into (the deepest
+    # gripper contact's other body when it stopped), -1 = none (not blocked, or blocked by
+    # not reaching the grasp depth).
     blocked_by: jax.Array
     # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z, number
-    # of penetrating contacts (dist < 0) among those MJX kept: the solver's real load).
+    # of penetrating contacts (dist < 0) among those MJX kept: the solver's real load, the
+    # TCP contact force against the approach (N, :func:`tcp_contact_wrench`'s z)).
     trace: tuple = ()
 
 
@@ -137,6 +161,34 @@ def tcp_pose(q):
     return p, jnp.arctan2(T[1, 0], T[0, 0])
 
 
+def _tcp_frame(q):
+    T = ur5.forward_kinematics_jnp(q)
+    return T[:3, 3] + gripper.TCP_OFFSET_M * T[:3, 2], T[:3, :3]
+
+
+@full_precision
+def tcp_jacobian(q):
+    """(6, 6) geometric Jacobian of the TCP for arm angles q (6,): rows 0-2 the TCP's linear
+    velocity, rows 3-5 the tool's angular velocity, world axes (the base is not rotated)."""
+    jp = jax.jacfwd(lambda q: _tcp_frame(q)[0])(q)  # (3, 6)
+    dR = jax.jacfwd(lambda q: _tcp_frame(q)[1])(q)  # (3, 3, 6)
+    R = _tcp_frame(q)[1]
+    omega = jnp.einsum("ijk,lj->ilk", dR, R)  # dR/dq_k R^T: skew-symmetric per joint
+    jr = jnp.stack([omega[2, 1], omega[0, 2], omega[1, 0]])
+    return jnp.concatenate([jp, jr])
+
+
+@full_precision
+def tcp_contact_wrench(d: mjx.Data, handles: scene.SceneHandles):
+    """(6,) force (N) and torque (N m) at the TCP, world axes, that the constraint forces on
+    the six arm joints amount to: what the environment exerts on the tool, as a UR estimates
+    it from its joint torques. Gravity and inertia are not in ``qfrc_constraint``, so at rest
+    in free space it is zero. Positive z: the environment pushes the tool up."""
+    arm = jnp.asarray(handles.arm_qpos)  # hinge joints: dof address = qpos address
+    tau = d.qfrc_constraint[arm]
+    return jnp.linalg.solve(tcp_jacobian(d.qpos[arm]).T, tau)
+
+
 def home_configuration() -> np.ndarray:
     q, ok = topdown_ik(*[jnp.float32(v) for v in HOME_TCP], jnp.float32(0.0), jnp.asarray(scene.Q_NOMINAL, jnp.float32))
     assert bool(ok), "home pose must be reachable"
@@ -167,6 +219,33 @@ def _touching(d: mjx.Data, geom_body, pad, body):
 def _site_yaw(d, site):
     R = d.site_xmat[site].reshape(3, 3)
     return jnp.arctan2(R[1, 0], R[0, 0])
+
+
+def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule()):
+    """-> ``pads_free(d, command, model=None) -> bool``: whether both finger pads, placed at
+    the commanded grasp pose (TCP at ``command``'s x, y, z and yaw, fingers at its
+    opening), overlap nothing (no contact of a pad with a penetration, ``dist < 0``), in the
+    world ``d`` as it is before the descent. Ground truth for "was there free space where
+    the fingers go": it reads the simulator's geometry, not the camera. ``d`` is not
+    changed. Pure, jit- and vmap-able; ``model`` as in :func:`make_grasp_executor`."""
+    pads = jnp.asarray(handles.pad_geoms)
+    gripper_geoms = jnp.asarray(handles.pad_geoms + (handles.palm_geom,))
+
+    def pad_overlap(g1, g2, dist):
+        pad_first = jnp.any(g1 == pads) & ~jnp.any(g2 == gripper_geoms)
+        pad_second = jnp.any(g2 == pads) & ~jnp.any(g1 == gripper_geoms)
+        return (pad_first | pad_second) & (dist < 0)
+
+    @full_precision
+    def pads_free(d: mjx.Data, command: GraspCommand, model=None):
+        m = mx if model is None else model
+        q_pre, _ = waypoints_ik(command.x, command.y, command.z, command.yaw, schedule)
+        q, _ = topdown_ik(command.x, command.y, command.z, command.yaw, q_pre)
+        half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
+        at_grasp = scene.forward(m, place_arm(d, handles, q, half_open))
+        return ~contacts.reduce_contacts(at_grasp, pad_overlap, "any")
+
+    return pads_free
 
 
 def make_grasp_executor(
@@ -236,11 +315,18 @@ def make_grasp_executor(
                 z_pre + (z - z_pre) * smooth(ahead, t_settle, t_descend),
                 z + (z_lift - z) * smooth(ahead, t_close, t_lift),
             )
-            pressing, pressed_body = _gripper_pressing(d, schedule.stop_penetration_m)
-            pressed = schedule.protective_stop & (t < t_dwell) & ~blocked & pressing
+            if schedule.stop == "penetration":
+                pressing, pressed_body = _gripper_pressing(d, schedule.stop_penetration_m)
+            elif schedule.stop == "force":
+                pressing = tcp_contact_wrench(d, handles)[2] > schedule.stop_force_n
+                pressed_body = _gripper_pressing(d, 0.0)[1]  # what the deepest gripper contact touches
+            else:
+                pressing, pressed_body = jnp.array(False), jnp.int32(-1)
+            guarded = schedule.stop != "none"
+            pressed = guarded & (t < t_dwell) & ~blocked & pressing
             z_stop = jnp.where(pressed, tcp_z, z_stop)
             blocked_by = jnp.where(pressed, pressed_body, blocked_by)
-            short = schedule.protective_stop & (k == k_check) & (tcp_z - z > schedule.block_tolerance_m)
+            short = guarded & (k == k_check) & (tcp_z - z > schedule.block_tolerance_m)
             blocked = blocked | pressed | short
             z_cmd = jnp.where(blocked, jnp.maximum(z_nominal, z_stop), z_nominal)
             closing = (t >= t_dwell) & ~blocked
@@ -258,7 +344,8 @@ def make_grasp_executor(
             carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by)
             if not record:
                 return carry, None
-            return carry, (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
+            trace = (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
+            return carry, trace + (tcp_contact_wrench(d, handles)[2],)
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))

@@ -57,6 +57,8 @@ class Attempts:
     blocked_by: jax.Array  # int32 index into clutter.BLOCKED_BY
     tcp: jax.Array  # (3,) world TCP position commanded for the grasp, metres
     not_visible: jax.Array  # bool: the target was on the table but hidden (not attempted)
+    pads_free: jax.Array  # bool: the pads at the commanded pose overlapped nothing (ground truth)
+    grasp_depth: jax.Array  # planned finger-tip depth along the camera axis, metres
 
 
 @struct.dataclass
@@ -96,6 +98,8 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
         blocked_by=info.blocked_by,
         tcp=info.tcp,
         not_visible=jnp.asarray(not_visible),
+        pads_free=info.pads_free,
+        grasp_depth=grasp.depth,
     )
 
 

@@ -8,6 +8,7 @@ import pytest
 
 import envs
 from envs import clutter, objects, scene
+from envs import grasp_execution as ge
 from idt_jax import planner
 
 
@@ -179,3 +180,21 @@ def test_full_cycle_success_removes_the_object(cycle_results):
             assert clutter.ENV_REASONS[int(info.reason)] != "ok"
             assert int(seen_after) > 0 and bool(after.present[0])
     assert successes >= 2, [(env.object_names[int(s.slot_object[0])], clutter.ENV_REASONS[int(i.reason)]) for s, _, i, *_ in results]
+
+
+def test_pads_free_sees_a_known_obstacle_under_one_pad(dense_env):
+    """A 50 mm red block at the origin, a green box 12 mm beside it along +x. Closing along
+    x at a 70 mm opening, the right pad (37-44 mm out) lands in the box; closing along y
+    both pads land on the table."""
+    env = dense_env
+    names = list(env.object_names)
+    slot_object = np.array([names.index(n) for n in ("red_block", "green_box", "apple", "plum", "spoon")])
+    poses = np.array([[0.0, 0.0, 0.0], [0.025 + 0.012 + 0.045, 0.0, 0.0], [-0.15, 0.1, 0.0], [-0.15, -0.1, 0.0], [0.1, -0.11, 0.0]])
+    state = jax.jit(env.arrange)(slot_object, poses)
+    check = jax.jit(lambda st, yaw: env.pads_free(st, ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
+    assert not bool(check(state, 0.0))
+    assert bool(check(state, np.pi / 2))
+    # Without the box the same x grasp is free: it was the box, not the block or the table.
+    away = poses.copy()
+    away[1] = [0.1, 0.11, 0.0]
+    assert bool(check(jax.jit(env.arrange)(slot_object, away), 0.0))

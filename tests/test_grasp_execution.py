@@ -1,7 +1,7 @@
 """Grasp execution on the MJX UR5 + gripper, real physics, one batched call for all cases.
 
-Scenes: one 5 cm, 100 g block on the table (a second one parked far away, or placed beside
-it). Every case runs through the same jitted attempt (compiled once for the module). The
+Scenes: one 5 cm, 100 g block on the table and a light 75 x 50 x 50 mm, 28 g foam brick
+parked far away or placed beside it. Every case runs through the same jitted attempt (compiled once for the module). The
 cases run one by one, not vmapped: on XLA's CPU backend a vmapped MJX step of this model
 compiled for more than 5 minutes (batched worlds are exercised on the GPU by
 ``bench/bench_grasp.py``).
@@ -17,7 +17,12 @@ from envs import grasp_execution as ge
 from envs import objects, scene
 
 BLOCK = objects.ObjectSpec("block", (objects._box(0.025, 0.025, 0.025),), 0.1, "test block 50 mm, 100 g")
-FAR = (1.0, 1.0)  # the second block's spot when it is not in the scene
+LIGHT = objects.ObjectSpec("light", (objects._box(0.0375, 0.025, 0.025),), 0.028, "foam brick 75 x 50 x 50 mm, 28 g")
+FAR = (1.0, 1.0)  # the brick's spot when it is not in the scene
+# The right pad's outer face at an opening of 75 mm: 37.5 mm + 9 mm from the grasp point.
+PAD_OUTER_X = 0.0375 + 0.009
+# The brick overlapping that pad's footprint by 3 mm: the pad comes down on its edge.
+BRUSH = (PAD_OUTER_X + 0.0375 - 0.003, 0.0)
 
 # (grasp x, y, yaw, block x, y, second block x, y, expected success, allowed reasons)
 CASES = [
@@ -26,19 +31,27 @@ CASES = [
     (-0.12, -0.1, -1.2, -0.12, -0.1, *FAR, True, ("ok",)),
     (0.1, -0.12, 1.5, 0.1, -0.12, *FAR, True, ("ok",)),
     (0.1, 0.0, 0.0, 0.0, 0.0, *FAR, False, ("missed",)),  # 10 cm beside the block
-    # A second block 5 mm beside the first, across the closing direction: the finger lands on it.
-    (0.0, 0.0, 0.0, 0.0, 0.0, 0.055, 0.0, False, ("blocked", "missed")),
+    # The brick 5 mm beside the block, across the closing direction: a pad lands on it.
+    (0.0, 0.0, 0.0, 0.0, 0.0, 0.025 + 0.005 + 0.0375, 0.0, False, ("blocked", "missed")),
+    # A pad lands on the top of the block itself (grasp point 4 cm off): pressed into the
+    # table, the force passes the limit: a protective stop.
+    (0.04, 0.0, 0.0, 0.0, 0.0, *FAR, False, ("blocked",)),
+    # A pad comes down on the edge of the light brick: it is pushed aside, the descent goes
+    # on (a force-limited arm; the penetration stop would have stopped here).
+    (0.0, 0.0, 0.0, 0.0, 0.0, *BRUSH, True, ("ok",)),
     (2.0, 0.0, 0.0, 0.0, 0.0, *FAR, False, ("unreachable",)),
 ]
+PAD_ON_BLOCK, BRUSH_CASE = 6, 7
 GRASP_Z, WIDTH = 0.015, 0.075
 
 
 @pytest.fixture(scope="module")
 def outcome():
-    model, handles = scene.compile_scene([BLOCK, BLOCK])
+    model, handles = scene.compile_scene([BLOCK, LIGHT])
     mx = mjx.put_model(model)
     d0 = ge.place_arm(mjx.make_data(mx), handles, jnp.asarray(ge.home_configuration()), 0.04)
     execute = ge.make_grasp_executor(mx, handles, record=True)
+    assert ge.GraspSchedule().stop == "force"
 
     def attempt(case):
         x, y, yaw, bx, by, x2, y2 = case
@@ -74,8 +87,8 @@ def test_grasp_outcome(outcome, i):
         assert float(info.lift_m[i]) >= 0.15  # lifted >= 15 cm
     handles = outcome[0]
     blocked_by = int(info.blocked_by[i])
-    if reason == "blocked":  # the stop names what it pressed into: here the second block
-        assert blocked_by in (-1, handles.object_body[1]), blocked_by
+    if reason == "blocked":  # the stop names what it pressed into: the brick, or the block
+        assert blocked_by in (-1, handles.object_body[1] if i != PAD_ON_BLOCK else handles.object_body[0]), blocked_by
     else:
         assert blocked_by == -1
 
@@ -85,8 +98,8 @@ def test_waypoints_tracked_within_2mm_1deg(outcome):
     _, cases, _, info, _, _ = outcome
     s = ge.GraspSchedule()
     k = int(round((s.settle_s + s.descend_s + s.dwell_s) / (2 * 0.004))) - 1
-    pos, yaw, _, _ = info.trace
-    free = [i for i, c in enumerate(CASES) if c[7]]
+    pos, yaw, _, _, _ = info.trace
+    free = [i for i, c in enumerate(CASES) if c[7] and i != BRUSH_CASE]
     err_mm = 1000 * np.linalg.norm(np.asarray(pos[free, k]) - np.c_[np.asarray(cases[free, :2]), np.full(len(free), GRASP_Z)], axis=-1)
     assert np.max(err_mm) <= 2.0, err_mm
     yaw_err = np.angle(np.exp(2j * (np.asarray(yaw[free, k]) - np.asarray(cases[free, 2])))) / 2
@@ -109,24 +122,66 @@ def test_unreachable_leaves_the_world_untouched(outcome):
     assert float(info.sim_time_s[i]) == 0.0
 
 
-def test_without_protective_stop_the_arm_drives_on():
-    """protective_stop=False (a plain position-controlled arm): a finger landing on the
-    neighbour is never ``blocked``; the arm presses on, closes and lifts; no NaN."""
-    model, handles = scene.compile_scene([BLOCK, BLOCK])
+def test_contact_force_at_the_tcp(outcome):
+    """The force reading (the trace's last entry): ~0 in free space, past the 150 N limit
+    when a pad presses on the block, well under it (across the approach) on the brick."""
+    _, _, _, info, _, _ = outcome
+    fz = np.asarray(info.trace[4])
+    s = ge.GraspSchedule()
+    descent = slice(0, int(round((s.settle_s + s.descend_s) / (2 * 0.004))))
+    assert np.max(np.abs(fz[0, descent])) < 5.0
+    assert np.max(fz[PAD_ON_BLOCK, descent]) > s.stop_force_n
+
+
+def attempt_variant(stop, brick_xy):
+    """One attempt at the block with the brick at ``brick_xy``, arm model ``stop``."""
+    model, handles = scene.compile_scene([BLOCK, LIGHT])
     mx = mjx.put_model(model)
     d0 = ge.place_arm(mjx.make_data(mx), handles, jnp.asarray(ge.home_configuration()), 0.04)
-    execute = ge.make_grasp_executor(mx, handles, ge.GraspSchedule(protective_stop=False))
+    execute = ge.make_grasp_executor(mx, handles, ge.GraspSchedule(stop=stop))
 
     @jax.jit
     def attempt(d_init):
         qpos = d_init.qpos
-        for i, px in enumerate((0.0, 0.055)):  # the "finger lands on it" case above
+        for i, (px, py) in enumerate(((0.0, 0.0), brick_xy)):
             a = handles.object_qpos[i]
-            qpos = qpos.at[a : a + 3].set(jnp.stack([jnp.float32(px), 0.0, 0.0005]))
+            qpos = qpos.at[a : a + 3].set(jnp.stack([jnp.float32(px), jnp.float32(py), 0.0005]))
         d = scene.forward(mx, d_init.replace(qpos=qpos))
         return execute(d, ge.GraspCommand(0.0, 0.0, jnp.float32(GRASP_Z), 0.0, jnp.float32(WIDTH)), 0)
 
-    d, info = attempt(jax.lax.optimization_barrier(d0))
+    return handles, attempt(jax.lax.optimization_barrier(d0))
+
+
+def test_penetration_stop_stops_on_a_brush():
+    """stop="penetration": the pad coming down on the brick's edge presses 2 mm into it and
+    stops the descent (the force-limited default pushes the brick aside and succeeds)."""
+    handles, (d, info) = attempt_variant("penetration", BRUSH)
+    assert ge.REASONS[int(info.reason)] == "blocked"
+    assert int(info.blocked_by) == handles.object_body[1]
+
+
+def test_without_a_stop_the_arm_drives_on():
+    """stop="none" (a plain position-controlled arm): a pad landing on the neighbour is
+    never ``blocked``; the arm presses on, closes and lifts; no NaN."""
+    _, (d, info) = attempt_variant("none", (0.025 + 0.005 + 0.0375, 0.0))
     assert ge.REASONS[int(info.reason)] != "blocked"
     assert int(info.blocked_by) == -1
     assert bool(jnp.all(jnp.isfinite(d.qpos)))
+
+
+def test_schedule_refuses_an_unknown_arm_model():
+    with pytest.raises(ValueError, match="stop must be one of"):
+        ge.GraspSchedule(stop="protective")
+
+
+def test_tcp_jacobian_matches_finite_differences():
+    q = jnp.asarray(scene.Q_NOMINAL, jnp.float32) + 0.1
+    J = np.asarray(ge.tcp_jacobian(q), np.float64)
+    p0 = np.asarray(ge._tcp_frame(q)[0], np.float64)
+    for k in range(6):
+        dq = np.zeros(6, np.float32)
+        dq[k] = 1e-3
+        p1 = np.asarray(ge._tcp_frame(q + dq)[0], np.float64)
+        np.testing.assert_allclose((p1 - p0) / 1e-3, J[:3, k], atol=2e-3)
+    # Revolute joints: every angular column is a unit joint axis.
+    np.testing.assert_allclose(np.linalg.norm(J[3:], axis=0), 1.0, atol=1e-5)
