@@ -34,15 +34,34 @@ PAD_FRICTION = 1.0  # rubber pads
 GEOM_GROUP = 2  # robot geoms; the camera's rays see groups 0 (table) and 1 (objects)
 
 
-def gripper_mjcf(indent: str = "") -> str:
-    """``<body>`` of the gripper, to be placed inside the flange body."""
+# Rubber pads touch over a patch, not a point: the patch resists spinning about the contact
+# normal (torsional friction, MuJoCo condim 4). Without it the two pad contacts of a grasp
+# lie on the closing line and cannot resist the object turning about that line, the way an
+# object held off its centre of mass swings out of a real grip only past the patch's
+# torque. The torsional coefficient is a length: about 2/3 of the patch radius times the
+# sliding friction for a uniformly loaded disc (5 mm for a ~7.5 mm patch radius and
+# friction 1). Rolling friction (condim 6) is left out: a pad's resistance to an object
+# rolling between the fingers is small next to the grip's. docs/physics.md has the choice
+# and its measured cost.
+PAD_CONDIM = 4
+PAD_TORSIONAL_FRICTION_M = 0.005
+PAD_ROLLING_FRICTION_M = 0.0001
+
+
+def gripper_mjcf(indent: str = "", pad_condim: int = PAD_CONDIM) -> str:
+    """``<body>`` of the gripper, to be placed inside the flange body. ``pad_condim``: the
+    contact dimensionality of the pads and palm (3, 4 or 6; a contact takes the larger of
+    its two geoms' condim, so the objects' 3 becomes this at the gripper)."""
+    if pad_condim not in (3, 4, 6):
+        raise ValueError(f"pad_condim must be 3, 4 or 6, got {pad_condim!r}")
     t, w, L, tcp = PAD_THICKNESS_M, PAD_WIDTH_M, FINGER_LENGTH_M, TCP_OFFSET_M
     hx, hy, hz = PALM_HALF_SIZE
     pad_z = tcp - L / 2
     # Stiffer contacts than MuJoCo's default (time constant 8 ms = 2 steps, the stiffest
     # that stays stable) so a 35 N squeeze sinks the pads ~1 mm, not ~2.5.
     common = (
-        f'contype="{objects.CONTACT_BITS_ALL}" conaffinity="{objects.CONTACT_BITS_ALL}" group="{GEOM_GROUP}" condim="3" friction="{PAD_FRICTION} 0.005 0.0001" '
+        f'contype="{objects.CONTACT_BITS_ALL}" conaffinity="{objects.CONTACT_BITS_ALL}" group="{GEOM_GROUP}" '
+        f'condim="{pad_condim}" friction="{PAD_FRICTION} {PAD_TORSIONAL_FRICTION_M} {PAD_ROLLING_FRICTION_M}" '
         'solref="0.008 1" solimp="0.95 0.99 0.001"'
     )
     finger_joint = 'type="slide" range="0 {r}" damping="20" armature="0.05" limited="true"'.format(r=STROKE_M / 2)

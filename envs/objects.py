@@ -235,10 +235,13 @@ HIGH_FREE_SPACE = ("spoon", "banana", "dumbbell", "clamp")
 
 
 def resolve_object_set(names) -> tuple:
-    """A named set (``exp1``, ``exp2``) or an explicit list -> tuple of object names."""
+    """A named set (``exp1``, ``exp2``), one object's name (a set of one: the object atlas's
+    experiments) or an explicit list -> tuple of object names."""
     if isinstance(names, str):
+        if names in OBJECTS:
+            return (names,)
         if names not in OBJECT_SETS:
-            raise ValueError(f"unknown object set {names!r}; known: {sorted(OBJECT_SETS)} or a list of {list(OBJECTS)}")
+            raise ValueError(f"unknown object set {names!r}; known: {sorted(OBJECT_SETS)}, an object of {list(OBJECTS)} or a list of them")
         return OBJECT_SETS[names]
     names = tuple(names)
     unknown = [n for n in names if n not in OBJECTS]

@@ -327,3 +327,37 @@ def sweep_markdown(summaries: list[dict]) -> str:
         lines.append(f"| {setting} | " + " | ".join(cells) + " |")
     lines.append("")
     return "\n".join(lines)
+
+
+ATLAS_GATE = 0.90
+ATLAS_GATE_METHODS = ("idt", "pca")
+
+
+def atlas_markdown(summary: dict, gate: float = ATLAS_GATE, gate_methods=ATLAS_GATE_METHODS) -> str:
+    """The single-object atlas (``scripts/object_atlas.py``): one row per experiment (each a
+    single object), success % [Wilson 95%] (trials) per method, the failure reasons, and
+    whether the gate holds: every object at least ``gate`` for each of ``gate_methods``."""
+    exps = summary["experiments"]
+    methods = []
+    for by_method in exps.values():
+        methods += [m for m in by_method if m not in methods]
+    lines = [
+        f"# Single-object atlas (gate: every object >= {100 * gate:.0f}% for {', '.join(gate_methods)})",
+        "",
+        "| object | " + " | ".join(methods) + " | failures (" + " / ".join(methods) + ") | gate |",
+        "|---|" + "---|" * (len(methods) + 2),
+    ]
+    failing = []
+    for exp, by_method in exps.items():
+        cells = [_cell(by_method.get(m)) for m in methods]
+        fails = []
+        for m in methods:
+            e = by_method.get(m)
+            bad = {k: v for k, v in (e["reasons"] if e else {}).items() if k != "ok"}
+            fails.append(", ".join(f"{k} {v}" for k, v in bad.items()) or "-")
+        ok = all(by_method.get(m) and by_method[m]["trials"] and by_method[m]["success_rate"] >= gate for m in gate_methods if m in by_method)
+        if not ok:
+            failing.append(exp)
+        lines.append(f"| {exp} | " + " | ".join(cells) + " | " + " / ".join(fails) + f" | {'pass' if ok else 'FAIL'} |")
+    lines += ["", f"Gate: {'PASS' if not failing else 'FAIL (' + ', '.join(failing) + ')'}.", ""]
+    return "\n".join(lines)

@@ -16,9 +16,11 @@ the objects in the scene lost their table and neighbour contacts (they sank and 
 Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 - 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
   the stiff arm servos stay stable at a step twice MuJoCo's default.
-- Newton solver, 6 iterations / 6 line-search steps, pyramidal friction cones, condim 3:
-  enough to hold a 0.45 kg object in two 35 N pad contacts without creep over a lift,
-  at a fraction of the cost of elliptic cones or more iterations.
+- Newton solver, 6 iterations / 6 line-search steps, pyramidal friction cones; condim 3
+  everywhere but at the gripper, whose rubber pads also resist spin about the contact
+  normal (condim 4, ``envs/gripper.py``): enough to hold a 0.45 kg object in two 35 N pad
+  contacts without creep over a lift. Elliptic cones and condim 6 are options
+  (``cone``, ``pad_condim``); their cost is in docs/physics.md.
 - ``max_geom_pairs`` / ``max_contact_points`` cap the narrow phase and the constraint count
   (MJX pays for every candidate pair in every world, touching or not).
 """
@@ -53,6 +55,12 @@ class PhysicsOptions:
     ls_iterations: int = 6
     max_contact_points: int = 48
     max_geom_pairs: int = 32
+    cone: str = "pyramidal"  # friction cones: "pyramidal" or "elliptic"
+    pad_condim: int = gripper.PAD_CONDIM  # contact dimensionality at the gripper (3, 4, 6)
+
+    def __post_init__(self):
+        if self.cone not in ("pyramidal", "elliptic"):
+            raise ValueError(f"PhysicsOptions.cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
 
 
 def forward(mx, d):
@@ -101,7 +109,7 @@ def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions(), body_nam
     return f"""<mujoco model="idt_ur5_clutter">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{physics.timestep}" iterations="{physics.iterations}" ls_iterations="{physics.ls_iterations}"
-          solver="Newton" integrator="Euler" cone="pyramidal" jacobian="dense" gravity="0 0 -9.81"/>
+          solver="Newton" integrator="Euler" cone="{physics.cone}" jacobian="dense" gravity="0 0 -9.81"/>
   <custom>
     <numeric name="max_contact_points" data="{physics.max_contact_points}"/>
     <numeric name="max_geom_pairs" data="{physics.max_geom_pairs}"/>
@@ -114,7 +122,7 @@ def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions(), body_nam
     <light pos="0 0 2" dir="0 0 -1" directional="true"/>
     <geom name="table" type="plane" size="0 0 0.05" material="table" group="{TABLE_GEOM_GROUP}" friction="0.5 0.005 0.0001"
           contype="{objects.TABLE_CONTACT_BIT}" conaffinity="{objects.TABLE_CONTACT_BIT}"/>
-{ur5.arm_mjcf(ROBOT_BASE, gripper.gripper_mjcf())}
+{ur5.arm_mjcf(ROBOT_BASE, gripper.gripper_mjcf(pad_condim=physics.pad_condim))}
 {bodies}
   </worldbody>
   <contact>
