@@ -267,41 +267,67 @@ def _write_outputs(config, env, result, summaries, rows):
         f.write("\n".join(md) + "\n")
     report.success_plot(summaries[-1], os.path.join(w, "success.png"))
     if int(config.figure_scenes) > 0:
-        grasp_figure(env, config, os.path.join(w, "grasps.png"))
+        last = len(summaries) - 1  # the setting ``env`` belongs to
+        grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last])
 
 
-def grasp_figure(env, config, path):
-    """Depth of the first few scenes of the first experiment with each method's grasps
-    (every object planned by each method, the chosen one drawn thicker)."""
+OUTCOME_COLOURS = {"ok": "lime", "blocked": "red", "missed": "orange", "slipped": "yellow"}
+
+
+def pad_footprints(grasp: dict, pcfg: planner.PlannerConfig):
+    """The two pad rectangles of a trial row's grasp in image pixels, each (4, 2) (u, v)
+    corners: ``finger_thickness_m`` thick along the closing line from half the opening
+    outwards, ``finger_width_m`` across it, at the scale of the finger-tip depth."""
+    k = pcfg.intrinsics
+    px = k.fx / max(float(grasp["depth"]), 1e-3)  # pixels per metre at the tips
+    a = float(grasp["angle"])
+    along = np.array([np.cos(a), -np.sin(a)])
+    across = np.array([np.sin(a), np.cos(a)])
+    centre = np.array([grasp["u"], grasp["v"]], float)
+    half, t, w = grasp["width"] / 2 * px, pcfg.finger_thickness_m * px, pcfg.finger_width_m / 2 * px
+    pads = []
+    for side in (1.0, -1.0):
+        inner, outer = centre + side * half * along, centre + side * (half + t) * along
+        pads.append(np.stack([inner + w * across, outer + w * across, outer - w * across, inner - w * across]))
+    return pads
+
+
+def grasp_figure(env, config, path, rows):
+    """Where the fingers went: for the first few scenes of the first experiment (one column
+    each) and every method (one row each), the scene's first depth image with each
+    attempt's two pad footprints at the commanded opening, coloured by outcome (ok, blocked,
+    missed, slipped; grey: other) and numbered in attempt order."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
 
     n = int(config.figure_scenes)
-    mask = jnp.asarray(env.object_mask(config.experiments[0]))
-    # The scene the evaluation's first experiment drew for this key.
+    exp = config.experiments[0]
+    mask = jnp.asarray(env.object_mask(exp))
     first = jax.jit(lambda k: env.observe(env.reset(protocols.reset_key(config.protocol, k), mask)))
     pcfg = env.planner_config()
-    methods = [m for m in config.methods if m in planner.METHODS]
+    methods = list(config.methods)
     keys = scene_keys(config.seed, 0, 0, n)
-    fig, axes = plt.subplots(1, n, figsize=(4 * n, 3.3), squeeze=False)
-    colours = {"idt": "tab:red", "maf": "tab:orange", "pca": "tab:cyan"}
+    fig, axes = plt.subplots(len(methods), n, figsize=(3.6 * n, 2.9 * len(methods)), squeeze=False)
     for i in range(n):
-        depth, seg = (np.asarray(x) for x in first(keys[i]))
-        ax = axes[0, i]
-        ax.imshow(np.where(depth > 0, depth, np.nan), cmap="viridis")
-        for m in methods:
-            g = planner.plan_scene(depth, seg, method=m, config=pcfg, max_objects=int(env.config.num_objects))
-            for j in np.flatnonzero(np.asarray(g.valid)):
-                half = float(g.width[j]) / max(float(g.depth[j]), 1e-3) * pcfg.intrinsics.fx / 2
-                c, s = np.cos(float(g.angle[j])), -np.sin(float(g.angle[j]))
-                u, v = float(g.u[j]), float(g.v[j])
-                ax.plot([u - c * half, u + c * half], [v - s * half, v + s * half], color=colours.get(m, "w"), lw=1.6)
-        ax.set_title(f"scene {i}")
-        ax.axis("off")
-    handles = [plt.Line2D([], [], color=colours.get(m, "w"), label=m) for m in methods]
-    fig.legend(handles=handles, loc="lower center", ncol=len(methods))
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+        depth = np.asarray(first(keys[i])[0])
+        for j, m in enumerate(methods):
+            ax = axes[j, i]
+            ax.imshow(np.where(depth > 0, depth, np.nan), cmap="gray_r")
+            tried = [r for r in rows if r["experiment"] == exp and r["method"] == m and r["scene"] == i and r["counted"]]
+            for r in tried:
+                if r["reason"] == "invalid_grasp":
+                    continue
+                colour = OUTCOME_COLOURS.get(r["reason"], "0.6")
+                for pad in pad_footprints(r["grasp"], pcfg):
+                    ax.add_patch(Polygon(pad, closed=True, fill=False, edgecolor=colour, lw=1.4))
+                ax.text(r["grasp"]["u"], r["grasp"]["v"], str(r["attempt"] + 1), color=colour, fontsize=7, ha="center", va="center")
+            ax.set_title(f"{m}, scene {i}", fontsize=9)
+            ax.axis("off")
+    handles = [plt.Line2D([], [], color=c, label=k) for k, c in OUTCOME_COLOURS.items()]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -345,7 +345,8 @@ def make_grasp_executor(
             if not record:
                 return carry, None
             trace = (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
-            return carry, trace + (tcp_contact_wrench(d, handles)[2],)
+            target_pose = jax.lax.dynamic_slice(d.qpos, (object_qpos[target],), (7,))
+            return carry, trace + (tcp_contact_wrench(d, handles)[2], target_pose)
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))

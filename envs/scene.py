@@ -16,11 +16,11 @@ the objects in the scene lost their table and neighbour contacts (they sank and 
 Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 - 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
   the stiff arm servos stay stable at a step twice MuJoCo's default.
-- Newton solver, 6 iterations / 6 line-search steps, pyramidal friction cones; condim 3
-  everywhere but at the gripper, whose rubber pads also resist spin about the contact
-  normal (condim 4, ``envs/gripper.py``): enough to hold a 0.45 kg object in two 35 N pad
-  contacts without creep over a lift. Elliptic cones and condim 6 are options
-  (``cone``, ``pad_condim``); their cost is in docs/physics.md.
+- Newton solver, 10 iterations / 10 line-search steps, pyramidal friction cones with
+  impratio 10 (friction that does not creep inside its cone); condim 3 everywhere but at
+  the gripper, whose rubber pads also resist spin about the contact normal (condim 4,
+  ``envs/gripper.py``). Elliptic cones and condim 6 are options (``cone``, ``pad_condim``);
+  the choice and its cost are in docs/physics.md.
 - ``max_geom_pairs`` / ``max_contact_points`` cap the narrow phase and the constraint count
   (MJX pays for every candidate pair in every world, touching or not).
 """
@@ -51,11 +51,20 @@ Q_NOMINAL = np.array([0.0, -1.98, -1.55, 1.96, -1.57, 1.57])
 @dataclasses.dataclass(frozen=True)
 class PhysicsOptions:
     timestep: float = 0.004
-    iterations: int = 6
-    ls_iterations: int = 6
+    # Newton iterations: with the pads' condim 4 and impratio 10 the solver needs more than
+    # 6 to converge on a cube closed on diagonally (at 6 it flipped over in the fingers; at
+    # 8, 10 and 12 the same outcomes as each other); 10 keeps a margin. docs/physics.md.
+    iterations: int = 10
+    ls_iterations: int = 10
     max_contact_points: int = 48
     max_geom_pairs: int = 32
     cone: str = "pyramidal"  # friction cones: "pyramidal" or "elliptic"
+    # Frictional over normal constraint impedance (MuJoCo's impratio). At 1, MuJoCo's soft
+    # friction lets a grip creep under loads far inside its friction cone (a 30 g duck
+    # squeezed with 35 N per pad slid out during the lift); real rubber does not creep
+    # there. 10 makes friction that much stiffer, as MuJoCo Menagerie's Robotiq 2F-85 model
+    # does ("impratio=10 for better noslip"). docs/physics.md.
+    impratio: float = 10.0
     pad_condim: int = gripper.PAD_CONDIM  # contact dimensionality at the gripper (3, 4, 6)
 
     def __post_init__(self):
@@ -109,7 +118,7 @@ def scene_xml(object_specs, physics: PhysicsOptions = PhysicsOptions(), body_nam
     return f"""<mujoco model="idt_ur5_clutter">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{physics.timestep}" iterations="{physics.iterations}" ls_iterations="{physics.ls_iterations}"
-          solver="Newton" integrator="Euler" cone="{physics.cone}" jacobian="dense" gravity="0 0 -9.81"/>
+          solver="Newton" integrator="Euler" cone="{physics.cone}" impratio="{physics.impratio}" jacobian="dense" gravity="0 0 -9.81"/>
   <custom>
     <numeric name="max_contact_points" data="{physics.max_contact_points}"/>
     <numeric name="max_geom_pairs" data="{physics.max_geom_pairs}"/>

@@ -1,7 +1,7 @@
 """Grasp execution on the MJX UR5 + gripper, real physics, one batched call for all cases.
 
-Scenes: one 5 cm, 100 g block on the table and a light 75 x 50 x 50 mm, 28 g foam brick
-parked far away or placed beside it. Every case runs through the same jitted attempt (compiled once for the module). The
+Scenes: one 5 cm, 100 g block on the table; a light 75 x 50 x 50 mm, 28 g foam brick and a
+52 mm, 25 g ball (a plum) parked far away or placed beside it. Every case runs through the same jitted attempt (compiled once for the module). The
 cases run one by one, not vmapped: on XLA's CPU backend a vmapped MJX step of this model
 compiled for more than 5 minutes (batched worlds are exercised on the GPU by
 ``bench/bench_grasp.py``).
@@ -18,28 +18,32 @@ from envs import objects, scene
 
 BLOCK = objects.ObjectSpec("block", (objects._box(0.025, 0.025, 0.025),), 0.1, "test block 50 mm, 100 g")
 LIGHT = objects.ObjectSpec("light", (objects._box(0.0375, 0.025, 0.025),), 0.028, "foam brick 75 x 50 x 50 mm, 28 g")
-FAR = (1.0, 1.0)  # the brick's spot when it is not in the scene
+BALL = objects.ObjectSpec("ball", (objects._sphere(0.026),), 0.025, "plum-sized ball, 52 mm, 25 g")
+FAR = (1.0, 1.0)  # spot of an object that is not in the scene
+FAR2 = (1.2, 1.0)
 # The right pad's outer face at an opening of 75 mm: 37.5 mm + 9 mm from the grasp point.
 PAD_OUTER_X = 0.0375 + 0.009
-# The brick overlapping that pad's footprint by 3 mm: the pad comes down on its edge.
-BRUSH = (PAD_OUTER_X + 0.0375 - 0.003, 0.0)
+# The ball bulging 6 mm under that pad's footprint: the pad comes down on its curved upper
+# side and pushes it aside.
+BRUSH = (PAD_OUTER_X + 0.026 - 0.006, 0.0)
+NEIGHBOUR = (0.025 + 0.005 + 0.0375, 0.0)  # the brick 5 mm beside the block, along +x
 
-# (grasp x, y, yaw, block x, y, second block x, y, expected success, allowed reasons)
+# (grasp x, y, yaw, block x, y, brick x, y, ball x, y, expected success, allowed reasons)
 CASES = [
-    (0.0, 0.0, 0.0, 0.0, 0.0, *FAR, True, ("ok",)),
-    (0.12, 0.1, 0.7, 0.12, 0.1, *FAR, True, ("ok",)),
-    (-0.12, -0.1, -1.2, -0.12, -0.1, *FAR, True, ("ok",)),
-    (0.1, -0.12, 1.5, 0.1, -0.12, *FAR, True, ("ok",)),
-    (0.1, 0.0, 0.0, 0.0, 0.0, *FAR, False, ("missed",)),  # 10 cm beside the block
+    (0.0, 0.0, 0.0, 0.0, 0.0, *FAR, *FAR2, True, ("ok",)),
+    (0.12, 0.1, 0.7, 0.12, 0.1, *FAR, *FAR2, True, ("ok",)),
+    (-0.12, -0.1, -1.2, -0.12, -0.1, *FAR, *FAR2, True, ("ok",)),
+    (0.1, -0.12, 1.5, 0.1, -0.12, *FAR, *FAR2, True, ("ok",)),
+    (0.1, 0.0, 0.0, 0.0, 0.0, *FAR, *FAR2, False, ("missed",)),  # 10 cm beside the block
     # The brick 5 mm beside the block, across the closing direction: a pad lands on it.
-    (0.0, 0.0, 0.0, 0.0, 0.0, 0.025 + 0.005 + 0.0375, 0.0, False, ("blocked", "missed")),
+    (0.0, 0.0, 0.0, 0.0, 0.0, *NEIGHBOUR, *FAR2, False, ("blocked", "missed")),
     # A pad lands on the top of the block itself (grasp point 4 cm off): pressed into the
     # table, the force passes the limit: a protective stop.
-    (0.04, 0.0, 0.0, 0.0, 0.0, *FAR, False, ("blocked",)),
-    # A pad comes down on the edge of the light brick: it is pushed aside, the descent goes
-    # on (a force-limited arm; the penetration stop would have stopped here).
-    (0.0, 0.0, 0.0, 0.0, 0.0, *BRUSH, True, ("ok",)),
-    (2.0, 0.0, 0.0, 0.0, 0.0, *FAR, False, ("unreachable",)),
+    (0.04, 0.0, 0.0, 0.0, 0.0, *FAR, *FAR2, False, ("blocked",)),
+    # A pad comes down on the ball's curved side: it is pushed aside, the descent goes on
+    # (a force-limited arm).
+    (0.0, 0.0, 0.0, 0.0, 0.0, *FAR, *BRUSH, True, ("ok",)),
+    (2.0, 0.0, 0.0, 0.0, 0.0, *FAR, *FAR2, False, ("unreachable",)),
 ]
 PAD_ON_BLOCK, BRUSH_CASE = 6, 7
 GRASP_Z, WIDTH = 0.015, 0.075
@@ -47,24 +51,24 @@ GRASP_Z, WIDTH = 0.015, 0.075
 
 @pytest.fixture(scope="module")
 def outcome():
-    model, handles = scene.compile_scene([BLOCK, LIGHT])
+    model, handles = scene.compile_scene([BLOCK, LIGHT, BALL])
     mx = mjx.put_model(model)
     d0 = ge.place_arm(mjx.make_data(mx), handles, jnp.asarray(ge.home_configuration()), 0.04)
     execute = ge.make_grasp_executor(mx, handles, record=True)
     assert ge.GraspSchedule().stop == "force"
 
     def attempt(case):
-        x, y, yaw, bx, by, x2, y2 = case
+        x, y, yaw, bx, by, x2, y2, x3, y3 = case
         # Not a compile-time constant: XLA would spend minutes constant-folding physics on it.
         d_init = jax.lax.optimization_barrier(d0)
         qpos = d_init.qpos
-        for i, (px, py) in enumerate(((bx, by), (x2, y2))):
+        for i, (px, py) in enumerate(((bx, by), (x2, y2), (x3, y3))):
             a = handles.object_qpos[i]
             qpos = qpos.at[a : a + 3].set(jnp.stack([px, py, 0.0005]))
         d = scene.forward(mx, d_init.replace(qpos=qpos))
         return execute(d, ge.GraspCommand(x, y, jnp.float32(GRASP_Z), yaw, jnp.float32(WIDTH)), 0)
 
-    cases = jnp.asarray([c[:7] for c in CASES], jnp.float32)
+    cases = jnp.asarray([c[:9] for c in CASES], jnp.float32)
     run = jax.jit(attempt)
 
     def run_all():
@@ -79,7 +83,7 @@ def outcome():
 @pytest.mark.parametrize("i", range(len(CASES)))
 def test_grasp_outcome(outcome, i):
     _, _, _, info, _, _ = outcome
-    expect_success, allowed = CASES[i][7], CASES[i][8]
+    expect_success, allowed = CASES[i][9], CASES[i][10]
     reason = ge.REASONS[int(info.reason[i])]
     assert bool(info.success[i]) == expect_success, (i, reason, float(info.lift_m[i]))
     assert reason in allowed, (i, reason)
@@ -98,8 +102,8 @@ def test_waypoints_tracked_within_2mm_1deg(outcome):
     _, cases, _, info, _, _ = outcome
     s = ge.GraspSchedule()
     k = int(round((s.settle_s + s.descend_s + s.dwell_s) / (2 * 0.004))) - 1
-    pos, yaw, _, _, _ = info.trace
-    free = [i for i, c in enumerate(CASES) if c[7] and i != BRUSH_CASE]
+    pos, yaw, _, _, _, _ = info.trace
+    free = [i for i, c in enumerate(CASES) if c[9] and i != BRUSH_CASE]
     err_mm = 1000 * np.linalg.norm(np.asarray(pos[free, k]) - np.c_[np.asarray(cases[free, :2]), np.full(len(free), GRASP_Z)], axis=-1)
     assert np.max(err_mm) <= 2.0, err_mm
     yaw_err = np.angle(np.exp(2j * (np.asarray(yaw[free, k]) - np.asarray(cases[free, 2])))) / 2
@@ -123,19 +127,21 @@ def test_unreachable_leaves_the_world_untouched(outcome):
 
 
 def test_contact_force_at_the_tcp(outcome):
-    """The force reading (the trace's last entry): ~0 in free space, past the 150 N limit
-    when a pad presses on the block, well under it (across the approach) on the brick."""
+    """The force reading (the trace's fifth entry): ~0 in free space, past the 150 N limit
+    when a pad presses on the block, under it on the ball pushed aside."""
     _, _, _, info, _, _ = outcome
     fz = np.asarray(info.trace[4])
     s = ge.GraspSchedule()
     descent = slice(0, int(round((s.settle_s + s.descend_s) / (2 * 0.004))))
     assert np.max(np.abs(fz[0, descent])) < 5.0
     assert np.max(fz[PAD_ON_BLOCK, descent]) > s.stop_force_n
+    assert 1.0 < np.max(fz[BRUSH_CASE, descent]) < s.stop_force_n  # it did touch the ball
 
 
-def attempt_variant(stop, brick_xy):
-    """One attempt at the block with the brick at ``brick_xy``, arm model ``stop``."""
-    model, handles = scene.compile_scene([BLOCK, LIGHT])
+def attempt_variant(stop, brick_xy, ball_xy=FAR2):
+    """One attempt at the block with the brick and the ball at the given spots, arm model
+    ``stop``."""
+    model, handles = scene.compile_scene([BLOCK, LIGHT, BALL])
     mx = mjx.put_model(model)
     d0 = ge.place_arm(mjx.make_data(mx), handles, jnp.asarray(ge.home_configuration()), 0.04)
     execute = ge.make_grasp_executor(mx, handles, ge.GraspSchedule(stop=stop))
@@ -143,7 +149,7 @@ def attempt_variant(stop, brick_xy):
     @jax.jit
     def attempt(d_init):
         qpos = d_init.qpos
-        for i, (px, py) in enumerate(((0.0, 0.0), brick_xy)):
+        for i, (px, py) in enumerate(((0.0, 0.0), brick_xy, ball_xy)):
             a = handles.object_qpos[i]
             qpos = qpos.at[a : a + 3].set(jnp.stack([jnp.float32(px), jnp.float32(py), 0.0005]))
         d = scene.forward(mx, d_init.replace(qpos=qpos))
@@ -153,17 +159,17 @@ def attempt_variant(stop, brick_xy):
 
 
 def test_penetration_stop_stops_on_a_brush():
-    """stop="penetration": the pad coming down on the brick's edge presses 2 mm into it and
-    stops the descent (the force-limited default pushes the brick aside and succeeds)."""
-    handles, (d, info) = attempt_variant("penetration", BRUSH)
+    """stop="penetration": the pad coming down on the ball's side presses 2 mm into it and
+    stops the descent (the force-limited default pushes the ball aside and succeeds)."""
+    handles, (d, info) = attempt_variant("penetration", FAR, BRUSH)
     assert ge.REASONS[int(info.reason)] == "blocked"
-    assert int(info.blocked_by) == handles.object_body[1]
+    assert int(info.blocked_by) == handles.object_body[2]
 
 
 def test_without_a_stop_the_arm_drives_on():
     """stop="none" (a plain position-controlled arm): a pad landing on the neighbour is
     never ``blocked``; the arm presses on, closes and lifts; no NaN."""
-    _, (d, info) = attempt_variant("none", (0.025 + 0.005 + 0.0375, 0.0))
+    _, (d, info) = attempt_variant("none", NEIGHBOUR)
     assert ge.REASONS[int(info.reason)] != "blocked"
     assert int(info.blocked_by) == -1
     assert bool(jnp.all(jnp.isfinite(d.qpos)))
