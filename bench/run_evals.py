@@ -51,17 +51,25 @@ def main():
         log.write(" ".join(cmd) + "\n")
         log.flush()
         procs.append((name, workdir, log, time.perf_counter(), subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)))
-    report = []
-    for name, workdir, log, t0, proc in procs:
-        rc = proc.wait()
-        wall = time.perf_counter() - t0
-        log.write(f"{name} rc {rc} wall {wall:.0f} s\n")
-        log.close()
-        with tarfile.open(os.path.join(a.out, f"{name}.tgz"), "w:gz") as tar:
-            tar.add(workdir, arcname=name)
-        md = os.path.join(workdir, "atlas.md" if os.path.exists(os.path.join(workdir, "atlas.md")) else "summary.md")
-        report.append(f"== {name}: rc {rc}, wall {wall:.0f} s\n" + (open(md).read() if os.path.exists(md) else "(no summary)"))
-    print("\n".join(report))
+    report = {}
+    pending = list(procs)
+    while pending:  # pack each run as soon as it ends: a call cut off early still returns those
+        for item in list(pending):
+            name, workdir, log, t0, proc = item
+            rc = proc.poll()
+            if rc is None:
+                continue
+            pending.remove(item)
+            wall = time.perf_counter() - t0
+            log.write(f"{name} rc {rc} wall {wall:.0f} s\n")
+            log.close()
+            with tarfile.open(os.path.join(a.out, f"{name}.tgz"), "w:gz") as tar:
+                tar.add(workdir, arcname=name)
+            md = os.path.join(workdir, "atlas.md" if os.path.exists(os.path.join(workdir, "atlas.md")) else "summary.md")
+            report[name] = f"== {name}: rc {rc}, wall {wall:.0f} s\n" + (open(md).read() if os.path.exists(md) else "(no summary)")
+            print(f"{name} done: rc {rc}, {wall:.0f} s", flush=True)
+        time.sleep(1.0)
+    print("\n".join(report[name] for name, *_ in procs))
 
 
 if __name__ == "__main__":
