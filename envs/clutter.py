@@ -112,6 +112,7 @@ class StepInfo:
     # Ground truth before the descent: both pads at the commanded pose and opening overlap
     # nothing in the scene (grasp_execution.make_pad_check).
     pads_free: jax.Array
+    pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
 
 
 class ClutterEnv:
@@ -461,10 +462,15 @@ class ClutterEnv:
         return ge.GraspCommand(pose.position[0], pose.position[1], z, pose.yaw, grasp.width)
 
     def pads_free(self, state: State, command: ge.GraspCommand, model=None):
-        """bool: both pads at ``command``'s pose and opening overlap nothing in ``state``'s
-        scene (ground truth, before any motion; ``grasp_execution.make_pad_check``)."""
+        """-> (bool, int32): whether both pads at ``command``'s pose and opening overlap
+        nothing in ``state``'s scene (ground truth, before any motion;
+        ``grasp_execution.make_pad_check``), and what the deepest overlap is with: the
+        object's index into ``object_names``, -1 for none, -2 for the table or the robot."""
         model = self.world_model(state.slot_object) if model is None else model
-        return self._pads_free(state.data, command, model=model)
+        free, body = self._pads_free(state.data, command, model=model)
+        slot_match = body == self._object_body
+        hit = jnp.where(jnp.any(slot_match), state.slot_object[jnp.argmax(slot_match)], -2)
+        return free, jnp.where(free, -1, hit).astype(jnp.int32)
 
     @full_precision
     def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None):
@@ -481,7 +487,7 @@ class ClutterEnv:
         target_obj = state.slot_object[target]
         command = self.grasp_command(grasp)
         model = self.world_model(state.slot_object)
-        pads_free = self.pads_free(state, command, model)
+        pads_free, pads_hit = self.pads_free(state, command, model)
         d_after, info = self._execute(state.data, command, target, model=model)
         attempted = grasp.valid
         # Data.where, not a tree_map: under MJX-Warp the contact pool is shared by all worlds.
@@ -531,6 +537,7 @@ class ClutterEnv:
             blocked_by=blocked_by,
             tcp=jnp.stack([command.x, command.y, command.z]),
             pads_free=pads_free,
+            pads_hit=pads_hit,
         )
         return new_state, step_info
 

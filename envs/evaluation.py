@@ -156,12 +156,19 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     # Ground-truth pad check of an attempt that was commanded (None where the
                     # arm never moved: no valid grasp, no IK solution, undone physics).
                     pads_free=bool(a.pads_free[s, t]) if _commanded(a.reason[s, t], counted[s, t]) else None,
+                    pads_hit=_object_name(names, a.pads_hit[s, t]) if _commanded(a.reason[s, t], counted[s, t]) else None,
                 )
             )
     return rows
 
 
 _NOT_COMMANDED = {clutter.ENV_REASONS.index(r) for r in ("unreachable", "invalid_grasp", "physics_error")}
+
+
+def _object_name(names, index):
+    """Object index -> name; -1 -> None (nothing), -2 -> "table" (the table or the robot)."""
+    i = int(index)
+    return names[i] if i >= 0 else (None if i == -1 else "table")
 
 
 def _commanded(reason, counted) -> bool:

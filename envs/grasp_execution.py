@@ -222,19 +222,25 @@ def _site_yaw(d, site):
 
 
 def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule()):
-    """-> ``pads_free(d, command, model=None) -> bool``: whether both finger pads, placed at
-    the commanded grasp pose (TCP at ``command``'s x, y, z and yaw, fingers at its
+    """-> ``pads_free(d, command, model=None) -> (bool, int32)``: whether both finger pads,
+    placed at the commanded grasp pose (TCP at ``command``'s x, y, z and yaw, fingers at its
     opening), overlap nothing (no contact of a pad with a penetration, ``dist < 0``), in the
-    world ``d`` as it is before the descent. Ground truth for "was there free space where
-    the fingers go": it reads the simulator's geometry, not the camera. ``d`` is not
-    changed. Pure, jit- and vmap-able; ``model`` as in :func:`make_grasp_executor`."""
+    world ``d`` as it is before the descent; and the body id of the deepest overlap's other
+    geom (-1 when free). Ground truth for "was there free space where the fingers go": it
+    reads the simulator's geometry, not the camera. ``d`` is not changed. Pure, jit- and
+    vmap-able; ``model`` as in :func:`make_grasp_executor`."""
     pads = jnp.asarray(handles.pad_geoms)
     gripper_geoms = jnp.asarray(handles.pad_geoms + (handles.palm_geom,))
+    geom_body = jnp.asarray(handles.geom_body)
 
-    def pad_overlap(g1, g2, dist):
+    def overlap_dist(g1, g2, dist):
         pad_first = jnp.any(g1 == pads) & ~jnp.any(g2 == gripper_geoms)
         pad_second = jnp.any(g2 == pads) & ~jnp.any(g1 == gripper_geoms)
-        return (pad_first | pad_second) & (dist < 0)
+        return jnp.where((pad_first | pad_second) & (dist < 0), dist, jnp.inf)
+
+    def other_body_at(g1, g2, dist, deepest):
+        other = jnp.where(jnp.any(g1 == pads), g2, g1)
+        return jnp.where(overlap_dist(g1, g2, dist) == deepest, geom_body[other], -1)
 
     @full_precision
     def pads_free(d: mjx.Data, command: GraspCommand, model=None):
@@ -243,7 +249,9 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
         q, _ = topdown_ik(command.x, command.y, command.z, command.yaw, q_pre)
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
         at_grasp = scene.forward(m, place_arm(d, handles, q, half_open))
-        return ~contacts.reduce_contacts(at_grasp, pad_overlap, "any")
+        deepest = contacts.reduce_contacts(at_grasp, overlap_dist, "min")
+        free = deepest == jnp.inf
+        return free, jnp.where(free, -1, contacts.reduce_contacts(at_grasp, other_body_at, "max", deepest)).astype(jnp.int32)
 
     return pads_free
 

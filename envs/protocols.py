@@ -58,6 +58,7 @@ class Attempts:
     tcp: jax.Array  # (3,) world TCP position commanded for the grasp, metres
     not_visible: jax.Array  # bool: the target was on the table but hidden (not attempted)
     pads_free: jax.Array  # bool: the pads at the commanded pose overlapped nothing (ground truth)
+    pads_hit: jax.Array  # int32: what they overlapped, index into env.object_names (-1 none, -2 table)
     grasp_depth: jax.Array  # planned finger-tip depth along the camera axis, metres
 
 
@@ -99,6 +100,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
         tcp=info.tcp,
         not_visible=jnp.asarray(not_visible),
         pads_free=info.pads_free,
+        pads_hit=info.pads_hit,
         grasp_depth=grasp.depth,
     )
 

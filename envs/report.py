@@ -166,6 +166,11 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
                     "obstacle_arrived": sum(r.get("pads_free") is True for r in blocked),
                 }
                 entry["failures_pads_not_free"] = sum((not r["success"]) and r.get("pads_free") is False for r in good)
+                hit: dict = {}
+                for r in good:
+                    if r.get("pads_free") is False:
+                        hit[r.get("pads_hit") or "?"] = hit.get(r.get("pads_hit") or "?", 0) + 1
+                entry["pads_hit"] = dict(sorted(hit.items(), key=lambda kv: -kv[1]))
             entry["physics_errors"] = sum(r["reason"] == "physics_error" for r in rs if r["placement_ok"])
             entry["not_visible"] = sum(r["reason"] == "not_visible" for r in rs if r["placement_ok"])
             all_scenes = {r["scene"]: r for r in rs}

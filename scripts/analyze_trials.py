@@ -15,7 +15,13 @@ import collections
 import gzip
 import json
 
+import os
+import sys
+
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from envs import objects  # noqa: E402
 
 
 def pct(counter, total):
@@ -48,6 +54,18 @@ def main():
             xyz = np.array([r["tcp_xyz"] for r in unreachable])
             print(f"   unreachable at x {xyz[:, 0].min():.3f}..{xyz[:, 0].max():.3f}, y {xyz[:, 1].min():.3f}..{xyz[:, 1].max():.3f}, "
                   f"z {xyz[:, 2].min():.3f}..{xyz[:, 2].max():.3f} (median z {np.median(xyz[:, 2]):.3f})")
+        checked = [r for r in counted if r.get("pads_free") is not None]
+        if checked:
+            fails = [r for r in checked if not r["success"]]
+            occupied = [r for r in fails if r["pads_free"] is False]
+            arrived = [r for r in checked if r["reason"] == "blocked" and r["pads_free"]]
+            hit = collections.Counter(r.get("pads_hit") or "?" for r in occupied)
+            heights = {o: 1000 * objects.OBJECTS[o].height_m for o in hit if o in objects.OBJECTS}
+            print(f"   pads free before the descent: {100 * np.mean([r['pads_free'] for r in checked]):.1f}% of {len(checked)}; "
+                  f"failures with a pad on something: {len(occupied)} of {len(fails)} "
+                  f"({100 * len(occupied) / max(len(fails), 1):.0f}%); blocked with pads free: {len(arrived)}")
+            print("   a pad overlapped (count, object height mm):",
+                  ", ".join(f"{o} {c}" + (f" ({heights[o]:.0f})" if o in heights else "") for o, c in hit.most_common()))
         for obj in a.objects:
             ro = [r for r in counted if r["object"] == obj]
             if not ro:

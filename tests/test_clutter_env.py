@@ -193,9 +193,11 @@ def test_pads_free_sees_a_known_obstacle_under_one_pad(dense_env):
     arrange = jax.jit(env.arrange)
     state = arrange(slot_object, poses)
     check = jax.jit(lambda st, yaw: env.pads_free(st, ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
-    assert not bool(check(state, 0.0))
-    assert bool(check(state, np.pi / 2))
+    free, hit = check(state, 0.0)
+    assert not bool(free) and names[int(hit)] == "green_box"
+    free, hit = check(state, np.pi / 2)
+    assert bool(free) and int(hit) == -1
     # Without the box the same x grasp is free: it was the box, not the block or the table.
     away = poses.copy()
     away[1] = [0.1, 0.11, 0.0]
-    assert bool(check(arrange(slot_object, away), 0.0))
+    assert bool(check(arrange(slot_object, away), 0.0)[0])
