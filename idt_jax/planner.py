@@ -65,7 +65,13 @@ REASONS = (
     "larger_than_window",
     "too_wide",
     "no_free_space",
+    "no_depth_in_window",  # the object's window samples hold no valid depth of it
+    "no_background",  # the table estimate is not below the object's top (no table returns)
+    "zero_width",  # no object sample along the closing line: no opening to size
+    "depth_above_top",  # the finger tips would not reach below the object's top
 )
+# Depths a table-top scene in metres cannot have (a median over 10 m): millimetres, most likely.
+MAX_PLAUSIBLE_DEPTH_M = 10.0
 REASON = {name: i for i, name in enumerate(REASONS)}
 BRANCH_WHOLE, BRANCH_DIVIDED, BRANCH_BASELINE = 0, 1, 2
 
@@ -161,6 +167,7 @@ class PlannerConfig:
     background_quantile: float = 0.9
 
     def __post_init__(self):
+        _check_intrinsics(self.intrinsics)
         positive = ("n_div_px", "piece_gap_px", "margin_m", "gripper_stroke_m", "finger_width_m", "window_px")
         for name in positive:
             if not getattr(self, name) > 0:
@@ -179,6 +186,7 @@ class PlannerConfig:
     def for_camera(self, intrinsics: Intrinsics) -> "PlannerConfig":
         """This config for another camera: pixel quantities scale with fx / 615 (the paper's
         N_div = 30 px at 640 x 480)."""
+        _check_intrinsics(intrinsics)
         s = intrinsics.fx / self.intrinsics.fx
         return dataclasses.replace(
             self,
@@ -188,6 +196,22 @@ class PlannerConfig:
             min_mask_px=max(4, int(round(self.min_mask_px * s * s))),
             window_px=max(32, int(round(self.window_px * s))),
         )
+
+
+def _check_intrinsics(k: Intrinsics):
+    for name in ("fx", "fy"):
+        value = getattr(k, name)
+        if not (math.isfinite(float(value)) and float(value) > 0):
+            raise ValueError(f"PlannerConfig.intrinsics.{name} must be a finite focal length > 0 (pixels), got {value!r}")
+    if not (int(k.width) >= 1 and int(k.height) >= 1):
+        raise ValueError(f"PlannerConfig.intrinsics width and height must be >= 1, got {k.width} x {k.height}")
+    for name, size in (("cx", k.width), ("cy", k.height)):
+        value = float(getattr(k, name))
+        if not (math.isfinite(value) and -0.5 <= value <= size - 0.5):
+            raise ValueError(
+                f"PlannerConfig.intrinsics.{name} = {value!r} is outside the {k.width} x {k.height} image "
+                f"(the principal point must lie on it, -0.5 .. {size - 0.5})"
+            )
 
 
 # ---------------------------------------------------------------------------------------
@@ -211,11 +235,40 @@ def _check_method(method):
         raise ValueError(f"unknown grasp method {method!r}; known: {METHODS}")
 
 
-def _check_images(depth, mask_or_seg, what):
+def _check_images(depth, mask_or_seg, what, config: PlannerConfig):
     if jnp.ndim(depth) != 2:
         raise ValueError(f"depth must be (H, W) metres, got shape {jnp.shape(depth)}")
     if jnp.shape(mask_or_seg) != jnp.shape(depth):
         raise ValueError(f"{what} shape {jnp.shape(mask_or_seg)} differs from depth shape {jnp.shape(depth)}")
+    k = config.intrinsics
+    if tuple(jnp.shape(depth)) != (k.height, k.width):
+        h, w = jnp.shape(depth)
+        raise ValueError(
+            f"depth is {w} x {h} pixels but the planner config is for a {k.width} x {k.height} camera; "
+            f"build it for this image: PlannerConfig(...).for_camera(Intrinsics(fx, fy, cx, cy, width={w}, height={h}))"
+        )
+    _check_depth_units(depth)
+
+
+def _check_depth_units(depth):
+    """Refuses depth that cannot be metres: an integer image (a RealSense's raw uint16 in
+    depth units, usually millimetres) or one whose valid readings have a median over
+    ``MAX_PLAUSIBLE_DEPTH_M``. Only concrete arrays are checked (not inside ``jit``)."""
+    dtype = jnp.result_type(depth)
+    if jnp.issubdtype(dtype, jnp.integer) or dtype == jnp.bool_:
+        raise ValueError(
+            f"depth has dtype {dtype}: the planner takes float depth in metres; convert the camera's raw depth "
+            "with its depth_scale first, e.g. depth_m = raw.astype(np.float32) * depth_scale (a RealSense D4xx: 0.001)"
+        )
+    if isinstance(depth, jax.core.Tracer):
+        return
+    d = np.asarray(depth, np.float32)
+    valid = d[np.isfinite(d) & (d > 0)]
+    if valid.size and float(np.median(valid)) > MAX_PLAUSIBLE_DEPTH_M:
+        raise ValueError(
+            f"depth readings have a median of {float(np.median(valid)):.1f}: not metres for a table-top scene "
+            f"(over {MAX_PLAUSIBLE_DEPTH_M:.0f} m); millimetres? multiply by the camera's depth_scale (0.001 for mm)"
+        )
 
 
 def plan_grasp(
@@ -234,7 +287,7 @@ def plan_grasp(
         :func:`plan_scene`); ``u``, ``v`` come back in the pixels of ``depth``.
     """
     _check_method(method)
-    _check_images(depth, mask, "mask")
+    _check_images(depth, mask, "mask", config)
     _check_downsample(depth, downsample)
     if params is None:
         params = default_params(method)
@@ -260,7 +313,7 @@ def plan_scene(
     H and W must be multiples of f.
     """
     _check_method(method)
-    _check_images(depth, segmentation, "segmentation")
+    _check_images(depth, segmentation, "segmentation", config)
     _check_downsample(depth, downsample)
     if params is None:
         params = default_params(method)
@@ -743,6 +796,10 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
     grasp_depth = jnp.where(background > 0, jnp.minimum(grasp_depth, background - config.table_clearance_m), grasp_depth)
 
     no_free = (background - tile_reference) > config.obstacle_threshold_m  # pca: reference = background
+    no_window_depth = ~jnp.any(chosen_member & ok_w)
+    no_background = ~(background > top_depth)  # no table estimate, or one not below the object
+    zero_width = ~(extent_m > 0)
+    above_top = ~(grasp_depth > top_depth)
     reason = jnp.select(
         [
             n == 0,
@@ -752,6 +809,10 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
             larger_than_window,
             ~jnp.any(fits),
             no_free,
+            no_window_depth,
+            no_background,
+            zero_width,
+            above_top,
         ],
         [REASON[r] for r in REASONS[1:]],
         REASON["ok"],

@@ -1,0 +1,122 @@
+"""A real camera's habits and a user's mistakes: every one gets an error that names the
+problem and the fix, or an invalid grasp with its own reason, never a valid wrong grasp.
+Planner only (no MJX): fast."""
+
+import math
+
+import numpy as np
+import pytest
+
+from idt_jax import camera, planner
+from idt_jax.planner import PlannerConfig
+
+H, W = 480, 640
+TABLE, TOP = 0.60, 0.55
+VV, UU = np.mgrid[0:H, 0:W]
+
+
+def box_mask(cu=320, cv=240, hw=20, hh=35):
+    return (np.abs(UU - cu) < hw) & (np.abs(VV - cv) < hh)
+
+
+def scene(mask, table=TABLE, top=TOP):
+    depth = np.full((H, W), table, np.float32)
+    depth[mask] = top
+    return depth
+
+
+# ---------------------------------------------------------------------------------------
+# Depth units
+
+
+def test_raw_millimetre_depth_is_refused_naming_the_scale():
+    mask = box_mask()
+    raw = np.round(scene(mask) * 1000).astype(np.uint16)  # a RealSense's z16 stream
+    with pytest.raises(ValueError, match="depth_scale"):
+        planner.plan_grasp(raw, mask)
+    with pytest.raises(ValueError, match="depth_scale"):
+        planner.plan_scene(raw, mask.astype(np.int32))
+    with pytest.raises(ValueError, match="millimetres"):  # converted to float but not scaled
+        planner.plan_grasp(raw.astype(np.float32), mask)
+    g = planner.plan_grasp(raw.astype(np.float32) * 0.001, mask)  # the fix
+    assert bool(g.valid), g.reason_name()
+
+
+# ---------------------------------------------------------------------------------------
+# Camera consistency
+
+
+def test_an_image_of_another_size_than_the_config_is_refused():
+    depth = np.full((720, 1280), TABLE, np.float32)
+    mask = np.zeros((720, 1280), bool)
+    mask[300:380, 600:640] = True
+    depth[mask] = TOP
+    with pytest.raises(ValueError, match=r"1280 x 720.*640 x 480"):
+        planner.plan_grasp(depth, mask)
+    with pytest.raises(ValueError, match=r"1280 x 720.*640 x 480"):
+        planner.plan_scene(depth, mask.astype(np.int32))
+    config = PlannerConfig().for_camera(camera.Intrinsics().scaled(1280, 720))
+    assert bool(planner.plan_grasp(depth, mask, config=config).valid)
+
+
+@pytest.mark.parametrize(
+    "field, value, phrase",
+    [("fx", 0.0, "intrinsics.fx"), ("fy", 0.0, "intrinsics.fy"), ("fx", math.nan, "intrinsics.fx"),
+     ("fy", -600.0, "intrinsics.fy"), ("cx", 700.0, "intrinsics.cx"), ("cy", -20.0, "intrinsics.cy"),
+     ("cx", math.nan, "intrinsics.cx")],
+)
+def test_bad_intrinsics_are_refused_naming_the_field(field, value, phrase):
+    bad = camera.Intrinsics().replace(**{field: value})
+    with pytest.raises(ValueError, match=phrase):
+        PlannerConfig(intrinsics=bad)
+    with pytest.raises(ValueError, match=phrase):
+        PlannerConfig().for_camera(bad)
+
+
+# ---------------------------------------------------------------------------------------
+# Degenerate geometry is never valid
+
+
+def check_invalid(g, reason):
+    assert not bool(g.valid) and g.reason_name() == reason, g.reason_name()
+    for name in ("u", "v", "angle", "width", "depth", "quality"):
+        assert np.isfinite(float(getattr(g, name))), name
+
+
+def test_no_object_sample_on_the_closing_line_is_zero_width():
+    # Two small blobs far apart, one mask: PCA's centroid lies between them and the closing
+    # line across the pair's axis meets neither.
+    mask = (np.hypot(UU - 250, VV - 240) < 9) | (np.hypot(UU - 390, VV - 240) < 9)
+    check_invalid(planner.plan_grasp(scene(mask), mask, method="pca"), "zero_width")
+
+
+def test_no_table_returns_around_the_object_is_no_background():
+    mask = box_mask()
+    depth = np.zeros((H, W), np.float32)  # a black table the camera returns nothing for
+    depth[mask] = TOP
+    for method in planner.METHODS:
+        check_invalid(planner.plan_grasp(depth, mask, method=method), "no_background")
+
+
+def test_tips_that_cannot_go_below_the_top_are_depth_above_top():
+    mask = box_mask()
+    depth = scene(mask, top=TABLE - 0.003)  # a 3 mm thin card: tips 5 mm above the table
+    for method in planner.METHODS:
+        check_invalid(planner.plan_grasp(depth, mask, method=method), "depth_above_top")
+
+
+def test_window_samples_without_the_objects_depth_are_no_depth_in_window():
+    # A long bar (planned on every 2nd pixel) whose valid readings all lie on one parity
+    # class of pixels: three of the four classes are invisible to the sample grid.
+    mask = box_mask(hw=14, hh=110)
+    reasons = []
+    for a in (0, 1):
+        for b in (0, 1):
+            depth = scene(mask)
+            holes = mask & ~((VV % 2 == a) & (UU % 2 == b))
+            depth[holes] = 0.0
+            g = planner.plan_grasp(depth, mask, method="idt")
+            reasons.append(g.reason_name())
+            if not bool(g.valid):
+                check_invalid(g, "no_depth_in_window")
+    assert reasons.count("no_depth_in_window") == 3, reasons
