@@ -19,6 +19,7 @@ through ``jit`` as an argument. :func:`load_pretrained` returns the shipped chec
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import pathlib
 from typing import Sequence
@@ -243,13 +244,16 @@ def save_model(path, model: GPEM, metadata: dict | None = None) -> None:
     """Writes ``<path>.msgpack`` (parameters) and ``<path>.json`` (architecture + metadata)."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.with_suffix(".msgpack").write_bytes(serialization.to_bytes(jax.device_get(model.params)))
-    meta = {"architecture": model.architecture(), **(metadata or {})}
+    blob = serialization.to_bytes(jax.device_get(model.params))
+    path.with_suffix(".msgpack").write_bytes(blob)
+    meta = {"architecture": model.architecture(), **(metadata or {}), "sha256": hashlib.sha256(blob).hexdigest()}
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
 def load_model(path) -> tuple[GPEM, dict]:
-    """Reads a model written by :func:`save_model`; raises CheckpointError with the reason."""
+    """Reads a model written by :func:`save_model`; raises CheckpointError with the reason:
+    a missing or corrupt file, weights whose SHA-256 differs from the one the JSON records,
+    parameters of the wrong shapes, or parameters that are not all finite."""
     path = pathlib.Path(path)
     weights, meta_path = path.with_suffix(".msgpack"), path.with_suffix(".json")
     for f in (weights, meta_path):
@@ -269,13 +273,22 @@ def load_model(path) -> tuple[GPEM, dict]:
         )
     except (ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"GPEM checkpoint metadata {meta_path} is corrupt: {e!r}") from e
+    blob = weights.read_bytes()
+    if "sha256" in meta and hashlib.sha256(blob).hexdigest() != meta["sha256"]:
+        raise CheckpointError(
+            f"GPEM checkpoint {weights} does not match the checksum {meta_path} records: the weights were changed "
+            "or belong to another model"
+        )
     try:
-        params = serialization.from_bytes(template.params, weights.read_bytes())
+        params = serialization.from_bytes(template.params, blob)
     except Exception as e:  # msgpack raises several unrelated types on corrupt bytes
         raise CheckpointError(f"GPEM checkpoint {weights} is corrupt or does not match its metadata: {e!r}") from e
     shapes_ok = jax.tree.map(lambda a, b: np.shape(a) == np.shape(b), template.params, params)
     if not all(jax.tree.leaves(shapes_ok)):
         raise CheckpointError(f"GPEM checkpoint {weights}: parameter shapes do not match {arch}")
+    finite = [bool(np.all(np.isfinite(np.asarray(x)))) for x in jax.tree.leaves(params)]
+    if not all(finite):
+        raise CheckpointError(f"GPEM checkpoint {weights} holds non-finite parameters (NaN or inf): a diverged training run?")
     return template.replace(params=jax.tree.map(jnp.asarray, params)), meta
 
 

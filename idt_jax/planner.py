@@ -230,9 +230,18 @@ def default_params(method: str):
     return {"idt": lambda: _shipped("iaf17"), "maf": lambda: _shipped("maf9"), "pca": lambda: None}[method]()
 
 
-def _check_method(method):
+METHOD_LAYOUT = {"idt": "iaf17", "maf": "maf9"}
+
+
+def _check_method(method, params=None):
     if method not in METHODS:
         raise ValueError(f"unknown grasp method {method!r}; known: {METHODS}")
+    layout = getattr(params, "layout_name", None)
+    if method in METHOD_LAYOUT and layout is not None and layout != METHOD_LAYOUT[method]:
+        raise ValueError(
+            f"method {method!r} needs a GPEM trained on {METHOD_LAYOUT[method]} tiles, got one for {layout} tiles "
+            f"(method for {layout}: {[m for m, l in METHOD_LAYOUT.items() if l == layout]})"
+        )
 
 
 def _check_images(depth, mask_or_seg, what, config: PlannerConfig):
@@ -286,7 +295,7 @@ def plan_grasp(
       downsample: plan on an image ``downsample`` times smaller per side (see
         :func:`plan_scene`); ``u``, ``v`` come back in the pixels of ``depth``.
     """
-    _check_method(method)
+    _check_method(method, params)
     _check_images(depth, mask, "mask", config)
     _check_downsample(depth, downsample)
     if params is None:
@@ -312,7 +321,7 @@ def plan_scene(
     times less (``bench/bench_planner.py``) for grasps about one small pixel less precise.
     H and W must be multiples of f.
     """
-    _check_method(method)
+    _check_method(method, params)
     _check_images(depth, segmentation, "segmentation", config)
     _check_downsample(depth, downsample)
     if params is None:

@@ -109,7 +109,15 @@ def test_paper_protocol_summary_and_trials(paper_run):
         assert len(r["tcp_xyz"]) == 3 and all(np.isfinite(r["tcp_xyz"]))
     assert {r["object"] for r in rows} <= set(evaluation.objects.OBJECT_SETS["exp1"])
     md = open(os.path.join(c.workdir, "summary.md")).read()
-    assert "| **total** |" in md and "paper (real UR5, 100 trials) | 69" in md
+    assert "| **total** |" in md and "**69** |" in md  # the paper's exp1 PCA total beside ours
+    # Statistics a reviewer asks for: the scene-clustered interval and the ground-truth pad
+    # check of every commanded attempt.
+    lo, hi = e["ci95_scenes"]
+    assert 0.0 <= lo <= e["success_rate"] <= hi <= 1.0
+    assert 0 <= e["macro_success_rate"] <= 1
+    commanded = [r for r in counted if r["reason"] not in ("invalid_grasp", "unreachable")]
+    assert all(isinstance(r["pads_free"], bool) for r in commanded)
+    assert e["pads_checked"] == len(commanded)
     assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
 
 

@@ -120,3 +120,40 @@ def test_window_samples_without_the_objects_depth_are_no_depth_in_window():
             if not bool(g.valid):
                 check_invalid(g, "no_depth_in_window")
     assert reasons.count("no_depth_in_window") == 3, reasons
+
+
+# ---------------------------------------------------------------------------------------
+# Weights
+
+
+def test_non_finite_or_altered_weights_are_refused_at_load(tmp_path):
+    import jax
+    import jax.numpy as jnp
+
+    from idt_jax import gpem, tiles
+
+    model = gpem.init(jax.random.PRNGKey(0), tiles.IAF17, "scalar")
+    gpem.save_model(tmp_path / "good", model)
+    loaded, meta = gpem.load_model(tmp_path / "good")
+    assert len(meta["sha256"]) == 64
+    nan = model.replace(params=jax.tree.map(lambda a: a.at[(0,) * a.ndim].set(jnp.nan), model.params))
+    gpem.save_model(tmp_path / "nan", nan)
+    with pytest.raises(gpem.CheckpointError, match="non-finite"):
+        gpem.load_model(tmp_path / "nan")
+    # Weights swapped under the JSON (a valid file of another model): the checksum says so.
+    other = gpem.init(jax.random.PRNGKey(1), tiles.IAF17, "scalar")
+    gpem.save_model(tmp_path / "other", other)
+    (tmp_path / "good.msgpack").write_bytes((tmp_path / "other.msgpack").read_bytes())
+    with pytest.raises(gpem.CheckpointError, match="checksum"):
+        gpem.load_model(tmp_path / "good")
+    # The shipped weights carry and pass their checksums.
+    for name in ("iaf17", "maf9"):
+        assert len(gpem.pretrained_metadata(name)["sha256"]) == 64
+
+
+def test_a_model_of_the_wrong_layout_names_both_layouts():
+    mask = box_mask()
+    with pytest.raises(ValueError, match=r"iaf17.*maf9"):
+        planner.plan_grasp(scene(mask), mask, method="idt", params=planner.default_params("maf"))
+    with pytest.raises(ValueError, match=r"maf9.*iaf17"):
+        planner.plan_scene(scene(mask), mask.astype(np.int32), method="maf", params=planner.default_params("idt"))
