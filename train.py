@@ -28,4 +28,7 @@ def main(argv):
 
 
 if __name__ == "__main__":
+    from idt_jax import config_check
+
+    config_check.exit_on_unknown_override()
     app.run(main)

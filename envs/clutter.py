@@ -165,6 +165,31 @@ class ClutterEnv:
 
     # ------------------------------------------------------------------ config checks
     def _validate(self, c):
+        def integer(name):
+            value = c[name]
+            if isinstance(value, bool) or not float(value).is_integer():
+                raise ValueError(f"{name} must be an integer, got {value!r}")
+            return int(value)
+
+        for name in ("num_objects", "placement_candidates", "image_width", "image_height", "ray_chunks"):
+            integer(name)
+        for name in ("settle_s", "after_attempt_settle_s", "depth_noise_std_m", "min_grasp_height_m"):
+            if not c[name] >= 0:
+                raise ValueError(f"{name} must be >= 0 (seconds or metres), got {c[name]!r}")
+        if int(c.ray_chunks) < 1 or int(c.placement_candidates) < 1:
+            raise ValueError(f"ray_chunks and placement_candidates must be >= 1, got {c.ray_chunks} and {c.placement_candidates}")
+        if not c.camera_height_m > 0.3:
+            raise ValueError(
+                f"camera_height_m = {c.camera_height_m!r}: the camera looks down at the table (z = 0) and must be above "
+                "the objects, > 0.3 m"
+            )
+        schedule = dataclasses.asdict(ge.GraspSchedule())
+        for name, value in c.schedule.items():
+            if isinstance(value, float) and name.endswith("_s") and value < 0:
+                raise ValueError(f"schedule.{name} must be >= 0 seconds, got {value!r}")
+        unknown = set(c.schedule.keys()) - set(schedule)
+        if unknown:
+            raise ValueError(f"unknown schedule option(s) {sorted(unknown)}; known: {sorted(schedule)}")
         n = int(c.num_objects)
         if n < 1:
             raise ValueError(f"num_objects must be >= 1, got {n}")
@@ -579,6 +604,9 @@ def make(**overrides) -> ClutterEnv:
         raise ValueError(f"unknown ur5_clutter option(s) {sorted(unknown)}; known: {sorted(c.keys())}")
     for k, v in overrides.items():
         if isinstance(c[k], ml_collections.ConfigDict):
+            unknown = set(dict(v)) - set(c[k].keys())
+            if unknown:
+                raise ValueError(f"unknown ur5_clutter {k} option(s) {sorted(unknown)}; known: {sorted(c[k].keys())}")
             c[k].update(v)
         else:
             c[k] = tuple(v) if isinstance(v, list) and k != "object_set" else v

@@ -220,9 +220,25 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     return env, rows, scenes_done / (time.perf_counter() - t0)
 
 
+def validate_config(config):
+    """Refuses evaluation settings it cannot honour, naming the field."""
+    for name in ("scenes", "worlds_per_device"):
+        value = config[name]
+        if isinstance(value, bool) or not float(value).is_integer() or int(value) < 1:
+            raise ValueError(f"eval config {name} must be an integer >= 1, got {value!r}")
+    if isinstance(config.vmap_worlds, bool) or int(config.vmap_worlds) < 0:
+        raise ValueError(f"eval config vmap_worlds must be >= 0 (0 = all of a device's worlds), got {config.vmap_worlds!r}")
+    if config.protocol not in protocols.PROTOCOLS:
+        raise ValueError(f"eval config protocol must be one of {protocols.PROTOCOLS}, got {config.protocol!r}")
+    if not config.methods:
+        raise ValueError("eval config methods is empty")
+
+
 def run(config, progress_bar=True) -> dict:
     """Evaluates, writes the workdir's outputs, returns the summary dict."""
     from tqdm import tqdm
+
+    validate_config(config)
 
     settings = list(config.sweep) or [None]
     total = len(settings) * len(config.experiments) * len(config.methods) * int(config.scenes)

@@ -157,3 +157,53 @@ def test_a_model_of_the_wrong_layout_names_both_layouts():
         planner.plan_grasp(scene(mask), mask, method="idt", params=planner.default_params("maf"))
     with pytest.raises(ValueError, match=r"maf9.*iaf17"):
         planner.plan_scene(scene(mask), mask.astype(np.int32), method="maf", params=planner.default_params("idt"))
+
+
+# ---------------------------------------------------------------------------------------
+# Configs
+
+
+@pytest.mark.parametrize(
+    "override, phrase",
+    [
+        (dict(num_objects=2.5), "num_objects must be an integer"),
+        (dict(image_width=100.5), "image_width must be an integer"),
+        (dict(settle_s=-0.1), "settle_s must be >= 0"),
+        (dict(ray_chunks=0), "ray_chunks and placement_candidates must be >= 1"),
+        (dict(placement_candidates=0), "ray_chunks and placement_candidates must be >= 1"),
+        (dict(camera_height_m=0.05), "camera_height_m"),
+        (dict(physics={"conee": "elliptic"}), "unknown ur5_clutter physics option"),
+        (dict(schedule={"descend_s": -0.2}), "schedule.descend_s must be >= 0"),
+        (dict(schedule={"stop": "protective"}), "stop must be one of"),
+    ],
+)
+def test_clutter_env_refuses_what_it_cannot_honour(override, phrase):
+    import envs
+
+    with pytest.raises(ValueError, match=phrase):
+        envs.make("ur5_clutter", **override)
+
+
+def test_eval_config_refuses_empty_or_negative_counts():
+    from envs import evaluation
+
+    for name, value in (("scenes", 0), ("worlds_per_device", -1)):
+        c = evaluation.default_config()
+        c[name] = value
+        with pytest.raises(ValueError, match=f"{name} must be an integer >= 1"):
+            evaluation.validate_config(c)
+
+
+@pytest.mark.parametrize("cli, config", [("eval.py", "configs/eval_quick.py"), ("train.py", "configs/fast.py")])
+def test_unknown_config_field_is_one_line_naming_it(cli, config):
+    import os
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run(
+        [sys.executable, cli, f"--config={config}", "--config.foo=1"], cwd=root, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 2
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "'foo'" in lines[0] and "workdir" in lines[0], out.stderr

@@ -1,0 +1,63 @@
+"""Command-line config overrides checked before they are applied: an unknown field is one
+line naming it and the known ones (``--config.foo=1``), not a traceback from inside
+ml_collections' flag parser. Used by ``train.py`` and ``eval.py``."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+import ml_collections
+
+
+def load_config(path: str) -> ml_collections.ConfigDict:
+    """``get_config()`` of a config file (``configs/x.py``)."""
+    spec = importlib.util.spec_from_file_location("_config_under_check", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.get_config()
+
+
+def _known(node):
+    return sorted(node.keys()) if isinstance(node, (ml_collections.ConfigDict, dict)) else []
+
+
+def unknown_override(argv, schemas=None, flag="config") -> str | None:
+    """The first ``--{flag}.a.b=value`` in ``argv`` whose path is not in the config file
+    given by ``--{flag}=path`` (or ``--{flag} path``), as an error line; None if all are
+    known (or no config file is given: absl then says so). ``schemas`` maps a top-level
+    field to a ConfigDict of the keys it accepts beyond those it holds (``eval.py``'s
+    ``env``, whose keys are the clutter env's options)."""
+    path = None
+    for i, a in enumerate(argv):
+        if a.startswith(f"--{flag}="):
+            path = a.split("=", 1)[1]
+        elif a == f"--{flag}" and i + 1 < len(argv):
+            path = argv[i + 1]
+    if path is None:
+        return None
+    config = load_config(path)
+    for a in argv:
+        if not a.startswith(f"--{flag}."):
+            continue
+        dotted = a[len(flag) + 3 :].split("=", 1)[0]
+        node, parts = config, dotted.split(".")
+        for depth, key in enumerate(parts):
+            schema = (schemas or {}).get(parts[0]) if depth == 1 else None
+            if key in _known(node):
+                node = node[key]
+            elif schema is not None and key in _known(schema):
+                node = schema[key]
+            else:
+                known = sorted(set(_known(node)) | set(_known(schema)))
+                where = ".".join(parts[:depth]) or flag
+                return f"unknown config field {dotted!r} ({a}); {where} has: {', '.join(known)}"
+    return None
+
+
+def exit_on_unknown_override(argv=None, schemas=None):
+    """Prints the error line and exits with status 2 when an override names an unknown field."""
+    error = unknown_override(sys.argv[1:] if argv is None else argv, schemas)
+    if error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
