@@ -59,6 +59,10 @@ def default_config() -> ml_collections.ConfigDict:
     c.seed = 0
     c.workdir = "workdirs/paper"
     c.resume = False
+    # resume=True refuses a config that differs from the checkpoint's in a field that alters
+    # the result (RESULT_FIELDS); True continues anyway (the run is then no longer the one
+    # an uninterrupted run with either config would give).
+    c.resume_despite_changes = False
     c.checkpoint = True
     c.heldout_samples = 10000
     c.exhaustive_every_epoch = True
@@ -72,6 +76,30 @@ def default_config() -> ml_collections.ConfigDict:
         )
     )
     return c
+
+
+# Fields whose change alters the trained parameters of a resumed run (``epochs`` only with
+# the cosine schedule, which spans all steps; a constant rate may be trained for longer).
+RESULT_FIELDS = ("layout", "model", "optimizer", "learning_rate", "lr_schedule", "steps_per_epoch", "batch_size",
+                 "log_every", "seed", "generator")
+
+
+def result_changes(saved: dict, c: ml_collections.ConfigDict) -> list[str]:
+    """Fields of ``c`` that differ from a saved run's config (a dict) in ways that alter the
+    result, as ``"name: saved -> now"`` strings."""
+    now = json.loads(c.to_json())
+    fields = list(RESULT_FIELDS) + (["epochs"] if now.get("lr_schedule") == "cosine" else [])
+    return [f"{f}: {saved.get(f)!r} -> {now.get(f)!r}" for f in fields if saved.get(f) != now.get(f)]
+
+
+def _drop_metrics_after(path: pathlib.Path, step: int) -> None:
+    """Keeps the metrics rows up to ``step``: a run killed mid-epoch wrote rows past its last
+    checkpoint, which the resumed run writes again."""
+    if not path.exists():
+        return
+    rows = [line for line in path.read_text().splitlines() if line.strip()]
+    kept = [line for line in rows if json.loads(line).get("step", 0) <= step]
+    path.write_text("".join(line + "\n" for line in kept))
 
 
 def validate_config(c: ml_collections.ConfigDict) -> None:
@@ -251,15 +279,25 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
     init_key, data_key, eval_key = jax.random.split(jax.random.PRNGKey(c.seed), 3)
     state = init_state(c, init_key)
     start_epoch = 0
+    config_file = workdir / "config.json"
     if c.resume:
         if not c.checkpoint:
             raise ValueError("config.resume=True needs config.checkpoint=True")
+        if config_file.exists():
+            changed = result_changes(json.loads(config_file.read_text()), c)
+            if changed and not c.resume_despite_changes:
+                raise ValueError(
+                    f"config.resume=True with a config that changes the result of the run in {workdir}: "
+                    + "; ".join(changed)
+                    + ". Start a fresh run (another workdir), or pass --config.resume_despite_changes=True"
+                )
         done, state = _restore_latest(workdir, state)
         if done is None:
             log(f"resume: no checkpoint in {workdir / 'checkpoints'}, starting from scratch")
         else:
             start_epoch = done + 1
             log(f"resume: continuing after epoch {done + 1} (step {int(state.step)})")
+            _drop_metrics_after(workdir / "metrics.jsonl", int(state.step))
     elif workdir.exists():
         for stale in ("checkpoints", "metrics.jsonl"):
             p = workdir / stale
@@ -267,6 +305,7 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
                 log(f"fresh run: removing {p} (pass --config.resume=True to continue instead)")
                 shutil.rmtree(p) if p.is_dir() else p.unlink()
     workdir.mkdir(parents=True, exist_ok=True)
+    config_file.write_text(c.to_json(indent=2) + "\n")
 
     chunk = make_train_chunk(c)
     chunks_per_epoch = c.steps_per_epoch // c.log_every

@@ -134,3 +134,32 @@ def test_cli_trains_and_prints_accuracy_last(tmp_path):
     assert 0.0 <= acc <= 1.0
     assert (tmp_path / "model.msgpack").is_file() and (tmp_path / "metrics.jsonl").is_file()
     assert any((tmp_path / "checkpoints").iterdir())
+
+
+def test_resume_refuses_a_config_that_changes_the_result(tmp_path):
+    def crash_after_first(epoch, state):
+        if epoch == 0:
+            raise Interrupted
+
+    c = tiny_config(tmp_path / "run")
+    with pytest.raises(Interrupted):
+        training.train(c, log=lambda *a: None, on_epoch_end=crash_after_first)
+    # A kill mid-epoch 2 left a row past the checkpoint (step 6) behind.
+    with open(tmp_path / "run" / "metrics.jsonl", "a") as f:
+        f.write(json.dumps(dict(epoch=2, step=9, loss=1.0)) + "\n")
+    for field, value in (("batch_size", 32), ("seed", 1), ("learning_rate", 0.02), ("epochs", 4)):
+        changed = tiny_config(tmp_path / "run", resume=True, **{field: value})
+        with pytest.raises(ValueError, match=f"{field}:"):
+            training.train(changed, log=lambda *a: None)
+    # Said explicitly, a change is taken; and the resumed run writes each step once.
+    forced = tiny_config(tmp_path / "run", resume=True, learning_rate=0.02, resume_despite_changes=True)
+    result = training.train(forced, log=lambda *a: None)
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    steps = [r["step"] for r in rows if "loss" in r]
+    assert steps == [3, 6, 9, 12, 15, 18], steps
+    assert result["samples"] == 18 * 16
+    # With a constant rate, training for longer is the same run continued: allowed.
+    c = tiny_config(tmp_path / "const", lr_schedule="constant")
+    training.train(c, log=lambda *a: None)
+    longer = tiny_config(tmp_path / "const", lr_schedule="constant", epochs=4, resume=True)
+    assert training.train(longer, log=lambda *a: None)["samples"] == 4 * 6 * 16
