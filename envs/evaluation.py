@@ -229,7 +229,7 @@ def validate_config(config):
     if isinstance(config.vmap_worlds, bool) or int(config.vmap_worlds) < 0:
         raise ValueError(f"eval config vmap_worlds must be >= 0 (0 = all of a device's worlds), got {config.vmap_worlds!r}")
     if config.protocol not in protocols.PROTOCOLS:
-        raise ValueError(f"eval config protocol must be one of {protocols.PROTOCOLS}, got {config.protocol!r}")
+        raise ValueError(f"unknown protocol {config.protocol!r} in the eval config; known: {protocols.PROTOCOLS}")
     if not config.methods:
         raise ValueError("eval config methods is empty")
 

@@ -276,8 +276,8 @@ def load_model(path) -> tuple[GPEM, dict]:
     blob = weights.read_bytes()
     if "sha256" in meta and hashlib.sha256(blob).hexdigest() != meta["sha256"]:
         raise CheckpointError(
-            f"GPEM checkpoint {weights} does not match the checksum {meta_path} records: the weights were changed "
-            "or belong to another model"
+            f"GPEM checkpoint {weights} is corrupt or changed: its SHA-256 differs from the checksum {meta_path} "
+            "records (truncated, edited, or another model's weights)"
         )
     try:
         params = serialization.from_bytes(template.params, blob)

@@ -31,16 +31,21 @@ class Interrupted(Exception):
     pass
 
 
-def test_resume_ends_with_the_same_parameters(tmp_path):
-    full = training.train(tiny_config(tmp_path / "full"), log=lambda *a: None)
+def train_one_epoch_then_crash(c):
+    """Trains ``c`` until its first epoch's checkpoint is written, then stops as a kill would."""
 
     def crash_after_first(epoch, state):
         if epoch == 0:
             raise Interrupted
 
-    c = tiny_config(tmp_path / "resumed")
     with pytest.raises(Interrupted):
         training.train(c, log=lambda *a: None, on_epoch_end=crash_after_first)
+
+
+def test_resume_ends_with_the_same_parameters(tmp_path):
+    full = training.train(tiny_config(tmp_path / "full"), log=lambda *a: None)
+    c = tiny_config(tmp_path / "resumed")
+    train_one_epoch_then_crash(c)
     messages = []
     c.resume = True
     resumed = training.train(c, log=messages.append)
@@ -137,13 +142,7 @@ def test_cli_trains_and_prints_accuracy_last(tmp_path):
 
 
 def test_resume_refuses_a_config_that_changes_the_result(tmp_path):
-    def crash_after_first(epoch, state):
-        if epoch == 0:
-            raise Interrupted
-
-    c = tiny_config(tmp_path / "run")
-    with pytest.raises(Interrupted):
-        training.train(c, log=lambda *a: None, on_epoch_end=crash_after_first)
+    train_one_epoch_then_crash(tiny_config(tmp_path / "run"))
     # A kill mid-epoch 2 left a row past the checkpoint (step 6) behind.
     with open(tmp_path / "run" / "metrics.jsonl", "a") as f:
         f.write(json.dumps(dict(epoch=2, step=9, loss=1.0)) + "\n")
