@@ -125,6 +125,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
     removed = np.asarray(episode.removed)
     for s in range(counted.shape[0]):
         for t in np.flatnonzero(counted[s] | physics_error[s] | not_visible[s]):
+            commanded = _commanded(a.reason[s, t], counted[s, t])
             rows.append(
                 dict(
                     setting=setting_index,
@@ -155,8 +156,8 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     tcp_xyz=[round(float(x), 4) for x in np.asarray(a.tcp[s, t])],
                     # Ground-truth pad check of an attempt that was commanded (None where the
                     # arm never moved: no valid grasp, no IK solution, undone physics).
-                    pads_free=bool(a.pads_free[s, t]) if _commanded(a.reason[s, t], counted[s, t]) else None,
-                    pads_hit=_object_name(names, a.pads_hit[s, t]) if _commanded(a.reason[s, t], counted[s, t]) else None,
+                    pads_free=bool(a.pads_free[s, t]) if commanded else None,
+                    pads_hit=_object_name(names, a.pads_hit[s, t]) if commanded else None,
                 )
             )
     return rows

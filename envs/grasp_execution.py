@@ -146,32 +146,37 @@ def topdown_ik(x, y, z, yaw, q_reference):
 def waypoints_ik(x, y, z, yaw, schedule: GraspSchedule = GraspSchedule()):
     """IK of an attempt's three waypoints (pre-grasp, grasp, lift) from the nominal posture
     -> (pre-grasp joint angles (6,), whether all three are reachable)."""
-    q_ref = jnp.asarray(scene.Q_NOMINAL, jnp.result_type(x, jnp.float32))
-    q_pre, ok_pre = topdown_ik(x, y, z + schedule.approach_height_m, yaw, q_ref)
+    q_pre, ok_pre = pregrasp_ik(x, y, z, yaw, schedule)
     _, ok_grasp = topdown_ik(x, y, z, yaw, q_pre)
     _, ok_lift = topdown_ik(x, y, z + schedule.lift_height_m, yaw, q_pre)
     return q_pre, ok_pre & ok_grasp & ok_lift
 
 
-@full_precision
-def tcp_pose(q):
-    """World TCP position (3,) and closing-direction yaw for arm angles q (6,)."""
-    T = ur5.forward_kinematics_jnp(q)
-    p = T[:3, 3] + gripper.TCP_OFFSET_M * T[:3, 2] + jnp.asarray(scene.ROBOT_BASE)
-    return p, jnp.arctan2(T[1, 0], T[0, 0])
+def pregrasp_ik(x, y, z, yaw, schedule: GraspSchedule = GraspSchedule()):
+    """IK of the pre-grasp pose (``approach_height_m`` above the grasp) from the nominal
+    posture -> (joint angles (6,), reachable): the branch every later waypoint follows."""
+    q_ref = jnp.asarray(scene.Q_NOMINAL, jnp.result_type(x, jnp.float32))
+    return topdown_ik(x, y, z + schedule.approach_height_m, yaw, q_ref)
 
 
 def _tcp_frame(q):
+    """TCP position (3,) in the base frame and the flange's rotation (3, 3) for arm angles q."""
     T = ur5.forward_kinematics_jnp(q)
     return T[:3, 3] + gripper.TCP_OFFSET_M * T[:3, 2], T[:3, :3]
+
+
+@full_precision
+def tcp_pose(q):
+    """World TCP position (3,) and closing-direction yaw for arm angles q (6,)."""
+    p, R = _tcp_frame(q)
+    return p + jnp.asarray(scene.ROBOT_BASE), jnp.arctan2(R[1, 0], R[0, 0])
 
 
 @full_precision
 def tcp_jacobian(q):
     """(6, 6) geometric Jacobian of the TCP for arm angles q (6,): rows 0-2 the TCP's linear
     velocity, rows 3-5 the tool's angular velocity, world axes (the base is not rotated)."""
-    jp = jax.jacfwd(lambda q: _tcp_frame(q)[0])(q)  # (3, 6)
-    dR = jax.jacfwd(lambda q: _tcp_frame(q)[1])(q)  # (3, 3, 6)
+    jp, dR = jax.jacfwd(_tcp_frame)(q)  # (3, 6), (3, 3, 6)
     R = _tcp_frame(q)[1]
     omega = jnp.einsum("ijk,lj->ilk", dR, R)  # dR/dq_k R^T: skew-symmetric per joint
     jr = jnp.stack([omega[2, 1], omega[0, 2], omega[1, 0]])
@@ -245,7 +250,7 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
     @full_precision
     def pads_free(d: mjx.Data, command: GraspCommand, model=None):
         m = mx if model is None else model
-        q_pre, _ = waypoints_ik(command.x, command.y, command.z, command.yaw, schedule)
+        q_pre, _ = pregrasp_ik(command.x, command.y, command.z, command.yaw, schedule)
         q, _ = topdown_ik(command.x, command.y, command.z, command.yaw, q_pre)
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
         at_grasp = scene.forward(m, place_arm(d, handles, q, half_open))
@@ -323,10 +328,12 @@ def make_grasp_executor(
                 z_pre + (z - z_pre) * smooth(ahead, t_settle, t_descend),
                 z + (z_lift - z) * smooth(ahead, t_close, t_lift),
             )
+            # The tool force against the approach: the force stop's reading (and the trace's).
+            force_z = tcp_contact_wrench(d, handles)[2] if schedule.stop == "force" or record else None
             if schedule.stop == "penetration":
                 pressing, pressed_body = _gripper_pressing(d, schedule.stop_penetration_m)
             elif schedule.stop == "force":
-                pressing = tcp_contact_wrench(d, handles)[2] > schedule.stop_force_n
+                pressing = force_z > schedule.stop_force_n
                 pressed_body = _gripper_pressing(d, 0.0)[1]  # what the deepest gripper contact touches
             else:
                 pressing, pressed_body = jnp.array(False), jnp.int32(-1)
@@ -354,7 +361,7 @@ def make_grasp_executor(
                 return carry, None
             trace = (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
             target_pose = jax.lax.dynamic_slice(d.qpos, (object_qpos[target],), (7,))
-            return carry, trace + (tcp_contact_wrench(d, handles)[2], target_pose)
+            return carry, trace + (force_z, target_pose)
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
