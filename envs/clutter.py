@@ -29,6 +29,7 @@ generously), so the true gaps are at least the drawn ones. Then the physics sett
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import jax
 import jax.numpy as jnp
@@ -598,16 +599,20 @@ def _finite(d: mjx.Data):
 
 
 def make(**overrides) -> ClutterEnv:
+    """A :class:`ClutterEnv` from :func:`default_config` updated with ``overrides`` (nested
+    groups such as ``physics={"impratio": 5}`` update only the fields they name). The config
+    is locked first, so ConfigDict's own update refuses a field it does not have."""
     c = default_config()
-    unknown = set(overrides) - set(c.keys())
-    if unknown:
-        raise ValueError(f"unknown ur5_clutter option(s) {sorted(unknown)}; known: {sorted(c.keys())}")
-    for k, v in overrides.items():
-        if isinstance(c[k], ml_collections.ConfigDict):
-            unknown = set(dict(v)) - set(c[k].keys())
-            if unknown:
-                raise ValueError(f"unknown ur5_clutter {k} option(s) {sorted(unknown)}; known: {sorted(c[k].keys())}")
-            c[k].update(v)
-        else:
-            c[k] = tuple(v) if isinstance(v, list) and k != "object_set" else v
+    c.lock()
+    try:
+        c.update(overrides)
+    except KeyError as e:  # ConfigDict names the key and every value; say the key and the known names
+        key = re.search(r'Key "([^"]*)"', str(e))
+        key = key.group(1) if key else str(e)
+        group = next((k for k, v in overrides.items() if isinstance(v, dict) and key in v and k in c), None)
+        known = sorted(c[group].keys() if group else c.keys())
+        raise ValueError(f"unknown ur5_clutter {group + ' ' if group else ''}option {key!r}; known: {known}") from None
+    for k, v in c.items():  # a list from a command line where the default is a tuple
+        if isinstance(v, list) and isinstance(default_config()[k], tuple):
+            c[k] = tuple(v)
     return ClutterEnv(c)
