@@ -9,17 +9,22 @@ attempts/s = steps/s / physics steps per attempt.
 
     python bench/bench_clutter.py                    # GPU: 1024 4096 worlds
     python bench/bench_clutter.py --worlds 8192 --config physics_impl=warp   # MJX's Warp implementation
+    python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
+        --variant condim3 physics.pad_condim=3 --variant elliptic physics.cone=elliptic
+
+Every (variant, world count) row is compiled first, all at once, then timed alone; all rows
+draw the same scenes (the same keys).
 
 GPU only: on XLA's CPU backend vmapped MJX runs pathologically slowly (jax 0.10.2, this
 repo's CPU machine: a vmapped one-world ``reset`` ran > 5 min, the same function un-vmapped
-0.6 s). On a CPU, ``bench/contact_load.py`` times attempts one world at a time.
+0.6 s). On a CPU, ``experiments/contact_load.py`` times attempts one world at a time.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
-import os
 import time
 
 import jax
@@ -47,15 +52,6 @@ def timed(fn, *args, repeats=2):
         out = jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - t)
     return best, out
-
-
-def wait_for(paths, timeout_s):
-    """Lets other jobs on the same machine finish first (compile in parallel, time alone):
-    waits until every file in ``paths`` exists."""
-    t = time.perf_counter()
-    while not all(os.path.exists(p) for p in paths) and time.perf_counter() - t < timeout_s:
-        time.sleep(1.0)
-    return time.perf_counter() - t
 
 
 def peak_memory_gb():
@@ -90,16 +86,74 @@ def config_overrides(pairs):
     return out
 
 
+def build(variant, a):
+    """(env, the four batched functions, steps per attempt) of one variant: its KEY=VALUE
+    env overrides on top of the command line's."""
+    object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
+    overrides = config_overrides([f"physics.{kv}" for kv in a.physics] + a.config + variant)
+    if overrides.get("physics_impl") == "warp":  # e.g. --config physics_impl=warp
+        if len(a.worlds) != 1:
+            raise SystemExit("physics_impl=warp sizes its contact pool for one world count: give one --worlds")
+        overrides.setdefault("warp_worlds", a.worlds[0])
+    env = envs.make(
+        "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks, **overrides
+    )
+    pcfg = env.planner_config()
+    params = planner.default_params("idt")
+
+    def plan_one(depth, seg):  # the object in slot 1, as the paper protocol does
+        return planner.plan_grasp(depth, seg == 1, method="idt", params=params, config=pcfg)
+
+    fns = (
+        jax.vmap(env.reset),
+        jax.vmap(env.observe),
+        jax.vmap(plan_one),
+        jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1)),
+    )
+    steps = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
+    return env, fns, steps, overrides
+
+
+def compile_row(fns, n):
+    """The four functions AOT-compiled for ``n`` worlds -> (compiled, compile seconds)."""
+    reset_v, observe_v, plan_v, attempt_v = fns
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    s_shape = jax.eval_shape(reset_v, keys)
+    img_shape = jax.eval_shape(observe_v, s_shape)
+    g_shape = jax.eval_shape(plan_v, *img_shape)
+    out = [compiled(reset_v, keys), compiled(observe_v, s_shape), compiled(plan_v, *img_shape), compiled(attempt_v, s_shape, g_shape)]
+    return [c for c, _ in out], dict(zip(("reset", "observe", "plan", "attempt"), (t for _, t in out)))
+
+
+def time_row(env, programs, n):
+    reset, observe, plan, attempt = programs
+    keys = jax.random.split(jax.random.PRNGKey(0), n)  # the same scenes in every row
+    t_reset, states = timed(reset, keys, repeats=1)
+    t_obs, (depth, seg) = timed(observe, states)
+    t_plan, grasps = timed(plan, depth, seg)
+    t_att, (_, info) = timed(attempt, states, grasps, repeats=1)
+    cycle = t_obs + t_plan + t_att
+    return states, dict(
+        worlds=n,
+        resets_per_s=n / t_reset,
+        images_per_s=n / t_obs,
+        plans_per_s=n / t_plan,
+        attempts_per_s=n / t_att,
+        cycles_per_s=n / cycle,
+        share=dict(rays=t_obs / cycle, planning=t_plan / cycle, physics=t_att / cycle),
+        success_rate=float(np.mean(np.asarray(info.success))),
+        valid_grasps=float(np.mean(np.asarray(grasps.valid))),
+        placement_ok=float(np.mean(np.asarray(states.placement_ok))),
+    )
+
+
 def main():
-    p = argparse.ArgumentParser()
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--worlds", type=int, nargs="+", default=[1024, 4096])
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--ray_chunks", type=int, default=16)
-    p.add_argument("--wait_for", nargs="*", default=[], help="time only once these files exist (other jobs done)")
-    p.add_argument("--compiled_marker", default="", help="file to create once this world count is compiled")
-    p.add_argument("--wait_timeout_s", type=float, default=600.0)
-    p.add_argument("--out", default="")
+    p.add_argument("--out", default="", help="JSON file for every row")
     p.add_argument("--precision", default=numerics.PRECISION, help="matmul precision of geometry and physics (e.g. tensorfloat32)")
     p.add_argument("--object_set", default="exp2", help="exp1, exp2 or comma-separated names")
     p.add_argument("--physics", nargs="*", default=[], metavar="KEY=VALUE", help="scene.PhysicsOptions overrides, e.g. max_geom_pairs=24")
@@ -107,84 +161,54 @@ def main():
         "--config", nargs="*", default=[], metavar="KEY=VALUE",
         help="other env config overrides, dotted, e.g. after_attempt_settle_s=0.1 schedule.hold_s=0.06",
     )
+    p.add_argument(
+        "--variant", nargs="+", action="append", default=[], metavar=("NAME", "KEY=VALUE"),
+        help="a named row set with more dotted env overrides, e.g. --variant condim3 physics.pad_condim=3 "
+        "(repeatable; the command line's own settings form the variant 'base', timed first)",
+    )
+    p.add_argument("--no_base", action="store_true", help="time only the --variant rows")
     a = p.parse_args()
     numerics.PRECISION = a.precision  # read when the env's functions are traced
-    object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
-    physics = config_overrides([f"physics.{kv}" for kv in a.physics]).get("physics", {})
-    overrides = config_overrides(a.config)
-    if overrides.get("physics_impl") == "warp":  # e.g. --config physics_impl=warp
-        if len(a.worlds) != 1:
-            raise SystemExit("physics_impl=warp sizes its contact pool for one world count: give one --worlds")
-        overrides.setdefault("warp_worlds", a.worlds[0])
-    env = envs.make(
-        "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks,
-        physics=physics, **overrides,
-    )
-    pcfg = env.planner_config()
-    params = planner.default_params("idt")
-    steps_per_attempt = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
-
-    def plan_one(depth, seg):  # the object in slot 1, as the paper protocol does
-        return planner.plan_grasp(depth, seg == 1, method="idt", params=params, config=pcfg)
-
-    reset_v = jax.vmap(env.reset)
-    observe_v = jax.vmap(env.observe)
-    plan_v = jax.vmap(plan_one)
-    attempt_v = jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1))
-
+    variants = ([] if a.no_base else [("base", [])]) + [(v[0], v[1:]) for v in a.variant]
+    built = {name: build(extra, a) for name, extra in variants}
     device = jax.devices()[0].device_kind
-    rows, c_rate, cores = [], None, None
-    for n in a.worlds:
-        keys = jax.random.split(jax.random.PRNGKey(0), n)
-        s_shape = jax.eval_shape(reset_v, keys)
-        img_shape = jax.eval_shape(observe_v, s_shape)
-        g_shape = jax.eval_shape(plan_v, *img_shape)
-        reset, c_reset = compiled(reset_v, keys)
-        observe, c_obs = compiled(observe_v, s_shape)
-        plan, c_plan = compiled(plan_v, *img_shape)
-        attempt, c_att = compiled(attempt_v, s_shape, g_shape)
-        print(f"{n} worlds compiled: reset {c_reset:.0f} s, observe {c_obs:.0f} s, plan {c_plan:.0f} s, attempt {c_att:.0f} s", flush=True)
-        if a.compiled_marker:
-            open(a.compiled_marker, "w").close()
-        waited = wait_for(a.wait_for, a.wait_timeout_s)
-        t_reset, states = timed(reset, keys, repeats=1)
-        if c_rate is None:
-            c_rate, cores = c_mujoco_steps_per_s(env, states)
-            print(f"device: {device}; C MuJoCo: {c_rate:,.0f} steps/s on {cores} cores", flush=True)
-        t_obs, (depth, seg) = timed(observe, states)
-        t_plan, grasps = timed(plan, depth, seg)
-        t_att, (_, info) = timed(attempt, states, grasps, repeats=1)
-        cycle = t_obs + t_plan + t_att
-        row = dict(
-            worlds=n,
-            resets_per_s=n / t_reset,
-            images_per_s=n / t_obs,
-            plans_per_s=n / t_plan,
-            attempts_per_s=n / t_att,
-            cycles_per_s=n / cycle,
-            share=dict(rays=t_obs / cycle, planning=t_plan / cycle, physics=t_att / cycle),
-            success_rate=float(np.mean(np.asarray(info.success))),
-            valid_grasps=float(np.mean(np.asarray(grasps.valid))),
-            placement_ok=float(np.mean(np.asarray(states.placement_ok))),
-            compile_s=dict(reset=c_reset, observe=c_obs, plan=c_plan, attempt=c_att),
-            waited_s=waited,
-            c_mujoco_attempts_per_s=c_rate / steps_per_attempt,
-            peak_gb=peak_memory_gb(),
+
+    # Compile every (variant, world count) at once (XLA compiles on the host's cores, outside
+    # Python's lock), then time them one after another, each alone on the card.
+    jobs = [(name, n) for name, _ in variants for n in a.worlds]
+    t = time.perf_counter()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        futures = {job: pool.submit(compile_row, built[job[0]][1], job[1]) for job in jobs}
+        programs = {job: f.result() for job, f in futures.items()}
+    print(f"{len(jobs)} rows compiled in {time.perf_counter() - t:.0f} s", flush=True)
+
+    rows, c_rates = [], {}
+    for name, n in jobs:
+        env, _, steps, overrides = built[name]
+        states, row = time_row(env, programs[(name, n)][0], n)
+        if name not in c_rates:  # the variant's own physics, same scene
+            c_rates[name] = c_mujoco_steps_per_s(env, states)
+            print(f"device: {device}; {name}: C MuJoCo {c_rates[name][0]:,.0f} steps/s on {c_rates[name][1]} cores", flush=True)
+        c_rate, cores = c_rates[name]
+        row.update(
+            variant=name, overrides=overrides, steps_per_attempt=steps, compile_s=programs[(name, n)][1],
+            c_mujoco_steps_per_s=c_rate, c_mujoco_attempts_per_s=c_rate / steps, peak_gb=peak_memory_gb(),
         )
         rows.append(row)
         print(json.dumps(row), flush=True)
         if a.out:
             with open(a.out, "w") as f:
-                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, physics=physics, config=overrides, nv=int(env.model.nv), c_mujoco_steps_per_s=c_rate, cores=cores, steps_per_attempt=steps_per_attempt, rows=rows), f, indent=1)
-    print(f"{steps_per_attempt} physics steps per attempt (incl. the settle after it); {a.width}x{a.height} images")
-    print("| worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---|---:|")
+                json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, nv=int(env.model.nv),
+                               cores=cores, rows=rows), f, indent=1)
+    print(f"{a.width}x{a.height} images; C MuJoCo attempts/s = its steps/s / the row's physics steps per attempt")
+    print("| variant | worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|")
     for r in rows:
         s = r["share"]
         print(
-            f"| {r['worlds']} | {r['resets_per_s']:,.0f} | {r['images_per_s']:,.0f} | {r['plans_per_s']:,.0f} | "
+            f"| {r['variant']} | {r['worlds']} | {r['resets_per_s']:,.0f} | {r['images_per_s']:,.0f} | {r['plans_per_s']:,.0f} | "
             f"{r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | {r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | "
-            f"{100 * s['rays']:.0f}% / {100 * s['planning']:.0f}% / {100 * s['physics']:.0f}% | {r['success_rate']:.2f} |"
+            f"{100 * s['rays']:.0f}% / {100 * s['planning']:.0f}% / {100 * s['physics']:.0f}% | {r['success_rate']:.3f} |"
         )
 
 

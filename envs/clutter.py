@@ -61,11 +61,9 @@ def default_config() -> ml_collections.ConfigDict:
     c.placement_candidates = 48
     c.settle_s = 0.4
     # The settle after an attempt and the arm's settle at the pre-grasp pose
-    # (schedule.settle_s) are idle time: after_attempt_settle_s=0.1 with schedule.settle_s=0.04
-    # makes an attempt 335 physics steps instead of 370 (about 1.1x the attempt rate: the
-    # rate is linear in steps). Not the default until Table 3 is measured with it (the
-    # README's Table 3 was measured with the values here). The hold after the lift (schedule.hold_s) is
-    # part of the success test: shortening it raised the duckie's success by 7 points.
+    # (schedule.settle_s) are idle time: shortening them raises the attempt rate linearly in
+    # steps. The hold after the lift (schedule.hold_s) is part of the success test: shortening
+    # it let slow slips pass (docs/benchmarks.md, "Clutter env").
     c.after_attempt_settle_s = 0.2
     c.image_width = 320
     c.image_height = 240
@@ -225,8 +223,11 @@ class ClutterEnv:
         320 x 240): the env's images are small, so every object of the set, the 20 cm
         banana included, is planned on every pixel (at the default window the long ones would
         be sampled every 2nd pixel, ~4 mm apart, a spoon handle 2-3 samples wide). Table 3's
-        figures were measured so."""
+        figures were measured so. The gripper's dimensions come from :mod:`envs.gripper`, the
+        model the env simulates."""
         overrides.setdefault("window_px", 256)
+        for field, value in gripper.PLANNER_FIELDS.items():
+            overrides.setdefault(field, value)
         return planner_lib.PlannerConfig(**overrides).for_camera(self.intrinsics)
 
     # ------------------------------------------------------------------ per-world model

@@ -20,7 +20,7 @@ Policies are registered as factories, since most need the camera's planner confi
         return policy
 
 then ``python eval.py --config configs/eval_quick.py --config.methods='("centroid",)'``
-(with the module that registers it imported by the config or by ``eval.py --policy_module``).
+(``--config.policy_modules='("my_module",)'`` imports the module that registers it).
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ def default_config() -> ml_collections.ConfigDict:
     c.optimizer = "rmsprop"
     c.learning_rate = 0.01
     # The paper gives neither the layer widths nor a schedule. Measured on the GPU with the
-    # paper's 60M samples (bench/sweep_gpem.py, README): the scalar head reaches 0.64-0.80
+    # paper's 60M samples (experiments/sweep_gpem.py, docs/benchmarks.md): the scalar head reaches 0.64-0.80
     # exhaustive accuracy with a constant rate or narrower layers, 1.000 with these.
     c.lr_schedule = "cosine"
     c.epochs = 30

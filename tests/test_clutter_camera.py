@@ -1,5 +1,5 @@
 """The clutter env's ray-cast camera and config checks (the scene sampler's tests are in
-the issue-5 follow-up; its CPU compile is too slow for this suite today)."""
+test_clutter_env.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -120,3 +120,16 @@ def test_depth_noise_and_holes(env, observe):
     assert abs(err.std() - 0.002) < 0.0004 and abs(err.mean()) < 0.0004
     again = np.asarray(observe(state, jax.random.PRNGKey(3))[0])
     np.testing.assert_array_equal(noisy, again)  # keyed: reproducible
+
+
+def test_the_planner_plans_for_the_simulated_gripper(env):
+    """One gripper: the planner's defaults and the env's planner config carry envs.gripper's
+    stroke and pad dimensions; an explicit override still wins."""
+    from envs import gripper
+    from idt_jax import planner
+
+    assert gripper.PLANNER_FIELDS and all(v > 0 for v in gripper.PLANNER_FIELDS.values())
+    for field, value in gripper.PLANNER_FIELDS.items():
+        assert getattr(planner.PlannerConfig(), field) == value, field
+        assert getattr(env.planner_config(), field) == value, field
+    assert env.planner_config(gripper_stroke_m=0.05).gripper_stroke_m == 0.05
