@@ -50,10 +50,14 @@ import numpy as np
 from flax import struct
 
 from idt_jax import camera as camera_lib
-from idt_jax import datagen, gpem
+from idt_jax import gpem
 from idt_jax import tiles as tiles_lib
 from idt_jax.camera import Intrinsics
+from idt_jax.label_stats import LabelStats, label_stats
+from idt_jax.mask_geometry import MaskGeometry, mask_geometry, masked_min_max, window_geometry  # noqa: F401 (API)
 from idt_jax.numerics import full_precision
+from idt_jax.proposals import BRANCH_BASELINE, BRANCH_DIVIDED, BRANCH_WHOLE, PROPOSALS, Proposal, Window  # noqa: F401
+from idt_jax.proposals import grasp_quality  # noqa: F401 (API)
 
 METHODS = ("idt", "maf", "pca")
 REASONS = (
@@ -73,7 +77,6 @@ REASONS = (
 # Depths a table-top scene in metres cannot have (a median over 10 m): millimetres, most likely.
 MAX_PLAUSIBLE_DEPTH_M = 10.0
 REASON = {name: i for i, name in enumerate(REASONS)}
-BRANCH_WHOLE, BRANCH_DIVIDED, BRANCH_BASELINE = 0, 1, 2
 
 
 @struct.dataclass
@@ -379,7 +382,7 @@ def estimate_background(depth, config=PlannerConfig()):
 def _plan_jit(depth, mask, params, background, method, config, downsample):
     small = _small_config(config, downsample)
     depth, labels = _subsample(depth, downsample), _subsample(mask, downsample).astype(jnp.int32)
-    stats = jax.tree.map(lambda a: a[0], _label_stats(depth, labels, 1))
+    stats = jax.tree.map(lambda a: a[0], label_stats(depth, labels, 1))
     grasp = _plan(depth, labels, 1, stats, params, background, method, small)
     return _to_full_pixels(grasp, downsample)
 
@@ -390,294 +393,30 @@ def _plan_scene_jit(depth, segmentation, params, method, config, max_objects, do
     ids = jnp.arange(1, max_objects + 1)
     small = _small_config(config, downsample)
     small_depth, small_seg = _subsample(depth, downsample), _subsample(segmentation, downsample)
-    stats = _label_stats(small_depth, small_seg, max_objects)
+    stats = label_stats(small_depth, small_seg, max_objects)
     plan = lambda i, st: _to_full_pixels(_plan(small_depth, small_seg, i, st, params, background, method, small), downsample)
     return jax.vmap(plan)(ids, stats)
 
 
 # ---------------------------------------------------------------------------------------
-# The planner
+# The planner: the object's window, the method's proposal, the shared finishing step
 
 
-def _frame_axes(rotation):
-    """Image-plane (u, v) unit vectors of the object frame's x and y axes."""
-    c, s = jnp.cos(rotation), jnp.sin(rotation)
-    return jnp.stack([c, -s]), jnp.stack([s, c])
-
-
-def _to_image(center, xy, rotation):
-    ex, ey = _frame_axes(rotation)
-    return center + xy[0] * ex + xy[1] * ey
-
-
-def _masked_min_max(values, mask):
-    big = jnp.float32(1e9)
-    return jnp.min(jnp.where(mask, values, big)), jnp.max(jnp.where(mask, values, -big))
-
-
-def _pca_rotation(us, vs, mask, n):
-    """Mask centroid (u, v) and the rotation whose frame x axis is the minor axis."""
-    w = mask.astype(jnp.float32)
-    nn = jnp.maximum(n, 1).astype(jnp.float32)
-    cu, cv = jnp.sum(w * us) / nn, jnp.sum(w * vs) / nn
-    du, dv = us - cu, vs - cv
-    cov = jnp.array(
-        [[jnp.sum(w * du * du), jnp.sum(w * du * dv)], [jnp.sum(w * du * dv), jnp.sum(w * dv * dv)]]
-    ) / nn
-    # Closed-form major axis of a 2x2 symmetric matrix (stable for equal eigenvalues).
-    major_uv = 0.5 * jnp.arctan2(2 * cov[0, 1], cov[0, 0] - cov[1, 1])  # angle in (u, v) axes
-    major = -major_uv  # image convention: from +u towards -v
-    # 0 for an isotropic spread (square, disc, octagon: no major axis), 1 for a line.
-    anisotropy = jnp.sqrt((cov[0, 0] - cov[1, 1]) ** 2 + 4 * cov[0, 1] ** 2) / jnp.maximum(cov[0, 0] + cov[1, 1], 1e-9)
-    return jnp.stack([cu, cv]), major - jnp.pi / 2, anisotropy
-
-
-# Below this anisotropy (a rectangle's aspect ratio under ~1.16) PCA's axes are numerically
-# arbitrary: a square's box could come out at 45 degrees with r_f = 50%. There the box is
-# instead the smallest of ISOTROPIC_CANDIDATES orientations (7.5 degree steps).
-ISOTROPY_THRESHOLD = 0.15
-ISOTROPIC_CANDIDATES = 12
-
-
-@struct.dataclass
-class MaskGeometry:
-    """PCA frame and box of a mask (pixels unless stated).
-
-    Attributes:
-      centroid: (2,) mask centroid (u, v).
-      rotation: () image angle of the minor axis (the object frame's x axis), radians;
-        the major axis is at ``rotation + pi/2``. For a nearly isotropic mask (no PCA
-        axis; see ``ISOTROPY_THRESHOLD``) the orientation of its smallest box instead.
-      box: (4,) xmin, xmax, ymin, ymax of mask pixel centres in the object frame.
-      box_center: (2,) image (u, v) of the box centre.
-      free_ratio: () r_f = (A_box - A_obj) / A_box * 100, A_box counting whole pixels.
-      x, y: (H, W) object-frame coordinates of every pixel.
-    """
-
-    centroid: jax.Array
-    rotation: jax.Array
-    box: jax.Array
-    box_center: jax.Array
-    free_ratio: jax.Array
-    x: jax.Array
-    y: jax.Array
-
-
-def _hull_candidates(us, vs, mask):
-    """Each row's leftmost and rightmost mask pixel: (2H, 2) points and (2H,) validity.
-
-    Every vertex of the mask's convex hull is one of them, so the extent of the mask along
-    any direction (a linear function of (u, v)) is the extent of these 2H points."""
-    has = jnp.any(mask, axis=1)
-    big = jnp.float32(1e9)
-    u_lo = jnp.min(jnp.where(mask, us, big), axis=1)
-    u_hi = jnp.max(jnp.where(mask, us, -big), axis=1)
-    rows = vs[:, 0]
-    points = jnp.concatenate([jnp.stack([u_lo, rows], -1), jnp.stack([u_hi, rows], -1)])
-    return points, jnp.concatenate([has, has])
-
-
-def _box_of_points(points, ok, centroid, phi, pixel):
-    """Object-frame box (xmin, xmax, ymin, ymax) of points, and its area in whole samples
-    (each sample covers ``pixel`` x ``pixel`` image pixels)."""
-    x, y = tiles_lib.to_object_frame(points[:, 0], points[:, 1], centroid, phi)
-    xmin, xmax = _masked_min_max(x, ok)
-    ymin, ymax = _masked_min_max(y, ok)
-    return (xmin, xmax, ymin, ymax), jnp.maximum((xmax - xmin + pixel) * (ymax - ymin + pixel), 1.0)
-
-
-def _mask_geometry(us, vs, mask, pixel=1.0) -> MaskGeometry:
-    """Geometry of the mask samples at image coordinates (us, vs), ``pixel`` pixels apart."""
-    n = jnp.sum(mask)
-    centroid, phi, anisotropy = _pca_rotation(us, vs, mask, n)
-    points, ok = _hull_candidates(us, vs, mask)
-    steps = phi + jnp.arange(ISOTROPIC_CANDIDATES) * (0.5 * jnp.pi / ISOTROPIC_CANDIDATES)
-    areas = jax.vmap(lambda p: _box_of_points(points, ok, centroid, p, pixel)[1])(steps)
-    phi = jnp.where(anisotropy < ISOTROPY_THRESHOLD, steps[jnp.argmin(areas)], phi)
-    (xmin, xmax, ymin, ymax), a_box = _box_of_points(points, ok, centroid, phi, pixel)
-    x, y = tiles_lib.to_object_frame(us, vs, centroid, phi)
-    free_ratio = jnp.clip((a_box - n * pixel * pixel) / a_box * 100.0, 0.0, 100.0)
-    box_center = _to_image(centroid, jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2]), phi)
-    return MaskGeometry(centroid, phi, jnp.stack([xmin, xmax, ymin, ymax]), box_center, free_ratio, x, y)
-
-
-def mask_geometry(mask) -> MaskGeometry:
-    """PCA major axis, rotated box and free-space ratio of an (H, W) bool mask."""
-    mask = jnp.asarray(mask, bool)
-    vs, us = jnp.meshgrid(
-        jnp.arange(mask.shape[0], dtype=jnp.float32), jnp.arange(mask.shape[1], dtype=jnp.float32), indexing="ij"
-    )
-    return _mask_geometry(us, vs, mask)
-
-
-def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
-    """The paper's GQ (eq. 4-5): ``d_env - d_obj``, times ``edge_discount`` for the first and
-    last band. All arrays broadcast; metres."""
-    edge = (band == 0) | (band == n_bands - 1)
-    return jnp.where(edge, edge_discount, 1.0) * (d_env - d_obj)
-
-
-def _ring_stats(area_depth, valid, layout):
-    """Mean ring depth over valid ring areas (d_env) and the object-area depth (d_obj), from
-    a tile's (..., A) filled area depths and validity."""
-    ring = jnp.asarray(layout.ring_area)
-    rv = valid[..., ring]
-    d_env = jnp.sum(jnp.where(rv, area_depth[..., ring], 0.0), -1) / jnp.maximum(jnp.sum(rv, -1), 1)
-    return d_env, area_depth[..., layout.object_area]
-
-
-def _free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
-    """(P,) bool: classes whose two ring cells read as free in this tile."""
-    free = tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m
-    p = layout.n_pairs
-    pair_free = free[:p] & free[p:]
-    cls = datagen.class_of_pair(layout)
-    return jnp.zeros(p, bool).at[jnp.asarray(cls)].set(pair_free)
-
-
-def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
-    """The object's chord along the line through ``center`` at image ``angle``: where its
-    mask points within ``half_width`` of that line (the finger pads' footprint) begin and
-    end along it, metres from ``center`` -> (lo, hi), lo <= hi; (0, 0) when none is.
-
-    ``xs``, ``ys`` are the pixels back-projected onto the camera's x-y plane (metres, from
-    each pixel's own depth), so the side walls a perspective camera sees of a tall object
-    land where the walls are instead of widening the object; half of ``pixel_size``
-    (metres) is added at each end for the width of the end pixels."""
-    d = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
-    du, dv = xs - center[0], ys - center[1]
-    along = du * d[0] + dv * d[1]
-    across = -du * d[1] + dv * d[0]
-    sel = mask & (jnp.abs(across) <= half_width)
-    lo, hi = _masked_min_max(along, sel)
-    some = jnp.any(sel)
-    return jnp.where(some, lo - 0.5 * pixel_size, 0.0), jnp.where(some, hi + 0.5 * pixel_size, 0.0)
-
-
-def _divided_candidates(x, y, mask, box, config, s, pixel):
-    """Subareas of the divided branch: bands along the major axis, pieces within a band.
-
-    ``x``, ``y``: object-frame coordinates (image pixels) of samples ``pixel`` pixels apart.
-
-    Returns per candidate (C = max_subareas * pieces_per_band): centre (C, 2) and half
-    extents (C, 2) in the object frame, band index (C,), validity (C,), and the (H, W)
-    candidate id of every pixel (C for pixels in none).
-    """
-    xmin, xmax, ymin, ymax = box
-    s_max, k = config.max_subareas, config.pieces_per_band
-    length = ymax - ymin + pixel
-    band_h = length / s
-    band = jnp.clip(jnp.floor((y - (ymin - 0.5 * pixel)) / band_h), 0, s - 1).astype(jnp.int32)
-    gap = config.piece_gap_px * pixel  # samples `pixel` apart: a gap of 1 bin is no gap
-    n_bins = int(np.ceil(1.5 * config.window_px / config.piece_gap_px)) + 2
-    bin_ = jnp.clip(jnp.floor((x - (xmin - 0.5 * pixel)) / gap), 0, n_bins - 1).astype(jnp.int32)
-    flat = jnp.where(mask, band * n_bins + bin_, s_max * n_bins).reshape(-1)
-    occ = jax.ops.segment_sum(jnp.ones_like(flat), flat, num_segments=s_max * n_bins + 1)[:-1]
-    occ = occ.reshape(s_max, n_bins) > 0
-    start = occ & ~jnp.pad(occ, ((0, 0), (1, 0)))[:, :-1]
-    run_of_bin = jnp.where(occ, jnp.cumsum(start, axis=1) - 1, -1)  # (S, B)
-    max_runs = n_bins // 2 + 1
-    pix_run = run_of_bin[band, bin_]  # (H, W)
-    seg = jnp.where(mask & (pix_run >= 0), band * max_runs + pix_run, s_max * max_runs).reshape(-1)
-    run_count = jax.ops.segment_sum(jnp.ones_like(seg), seg, num_segments=s_max * max_runs + 1)[:-1]
-    run_count = run_count.reshape(s_max, max_runs)
-    top_count, top_run = jax.lax.top_k(run_count, k)  # (S, K), largest pieces first
-    # Candidate id of every mask pixel (C when it is in no kept piece).
-    match = (pix_run[..., None] == top_run[band]) & (top_count[band] > 0) & mask[..., None]  # (H, W, K)
-    piece = jnp.argmax(match, axis=-1)
-    n_cand = s_max * k
-    cand = jnp.where(jnp.any(match, -1), band * k + piece, n_cand)
-    flat_cand, flat_x = cand.reshape(-1), x.reshape(-1)
-    cx_min = jax.ops.segment_min(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
-    cx_max = jax.ops.segment_max(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
-    band_of = jnp.arange(s_max * k) // k
-    valid = (top_count.reshape(-1) > 0) & (band_of < s)
-    y_lo = ymin - 0.5 * pixel + band_of * band_h
-    center = jnp.stack([(cx_min + cx_max) / 2, y_lo + band_h / 2], -1)
-    half = jnp.stack([(cx_max - cx_min + pixel) / 2, jnp.broadcast_to(band_h / 2, cx_min.shape)], -1)
-    center = jnp.where(valid[:, None], center, 0.0)
-    half = jnp.where(valid[:, None], half, 1.0)
-    return center, half, band_of, valid, cand
-
-
-@struct.dataclass
-class _LabelStats:
-    """Whole-image statistics of one label of a label image (leading axes: one per label).
-
-    Attributes:
-      per_row: (H,) int32 pixels of the label in each row; per_col: (W,) in each column.
-      with_depth: () int32 of them with a valid depth; depth_sum: () their depth sum, metres.
-    """
-
-    per_row: jax.Array
-    per_col: jax.Array
-    with_depth: jax.Array
-    depth_sum: jax.Array
-
-
-def _label_stats(depth, labels, max_label) -> _LabelStats:
-    """:class:`_LabelStats` of labels 1..max_label (leading axis ``max_label``); labels
-    outside 1..max_label are ignored.
-
-    Two implementations with the same result, picked by the backend: on a CPU two
-    scatter-adds, one pass over the image (per-label reductions read it once per label:
-    about 3.5x the time at 640 x 480 with 5 labels, profiled); elsewhere per-label masked
-    reductions (on a GPU a scatter-add whose pixels mostly hit the same few bins serialises
-    on atomics: pca planned 97,626 objects/s on an H100 with the scatter-adds, 564,220 on an
-    H200 with per-label reductions)."""
-    return jax.lax.platform_dependent(
-        depth,
-        labels,
-        cpu=lambda d, l: _label_stats_one_pass(d, l, max_label),
-        default=lambda d, l: _label_stats_per_label(d, l, max_label),
-    )
-
-
-def _label_stats_one_pass(depth, labels, max_label) -> _LabelStats:
-    h, w = labels.shape
-    ok = tiles_lib.valid_depth(depth)
-    lab = jnp.where((labels >= 1) & (labels <= max_label), labels, 0)
-    rows = jnp.broadcast_to(jnp.arange(h)[:, None], (h, w))
-    cols = jnp.broadcast_to(jnp.arange(w)[None, :], (h, w))
-    values = jnp.stack([jnp.ones((h, w), jnp.float32), ok.astype(jnp.float32), jnp.where(ok, depth, 0.0)], -1)
-    by_row = jax.ops.segment_sum(values.reshape(-1, 3), (lab * h + rows).reshape(-1), num_segments=(max_label + 1) * h)
-    by_row = by_row.reshape(max_label + 1, h, 3)[1:]
-    by_col = jax.ops.segment_sum(jnp.ones(h * w, jnp.int32), (lab * w + cols).reshape(-1), num_segments=(max_label + 1) * w)
-    return _LabelStats(
-        per_row=jnp.round(by_row[..., 0]).astype(jnp.int32),
-        per_col=by_col.reshape(max_label + 1, w)[1:],
-        with_depth=jnp.round(jnp.sum(by_row[..., 1], -1)).astype(jnp.int32),
-        depth_sum=jnp.sum(by_row[..., 2], -1),
-    )
-
-
-def _label_stats_per_label(depth, labels, max_label) -> _LabelStats:
-    mine = labels[None] == jnp.arange(1, max_label + 1)[:, None, None]  # (K, H, W)
-    with_depth = mine & tiles_lib.valid_depth(depth)[None]
-    return _LabelStats(
-        per_row=jnp.sum(mine, axis=2, dtype=jnp.int32),
-        per_col=jnp.sum(mine, axis=1, dtype=jnp.int32),
-        with_depth=jnp.sum(with_depth, axis=(1, 2), dtype=jnp.int32),
-        depth_sum=jnp.sum(jnp.where(with_depth, depth[None], 0.0), axis=(1, 2)),
-    )
-
-
-@full_precision
-def _plan(depth, labels, label, stats: _LabelStats, model, background, method, config: PlannerConfig) -> Grasp:
-    """Plans the object ``labels == label``; ``stats`` are its :func:`_label_stats`."""
+def _window(depth, labels, label, stats: LabelStats, background, config: PlannerConfig) -> Window:
+    """The object ``labels == label`` through a static window of samples around its
+    centroid (the smallest stride whose window holds its box and margin), with its geometry."""
     h, w = depth.shape
     k = config.intrinsics
     per_col, per_row = stats.per_col, stats.per_row
     n = jnp.sum(per_row)
     n_depth = stats.with_depth
-    touches_border = (per_row[0] > 0) | (per_row[-1] > 0) | (per_col[0] > 0) | (per_col[-1] > 0)
 
     # The mask's centroid, box and mean depth on the whole image decide the window.
     nn = jnp.maximum(n, 1)
     cu_full = per_col @ jnp.arange(w, dtype=jnp.float32) / nn
     cv_full = per_row @ jnp.arange(h, dtype=jnp.float32) / nn
-    umin, umax = _masked_min_max(jnp.arange(w, dtype=jnp.float32), per_col > 0)
-    vmin, vmax = _masked_min_max(jnp.arange(h, dtype=jnp.float32), per_row > 0)
+    umin, umax = masked_min_max(jnp.arange(w, dtype=jnp.float32), per_col > 0)
+    vmin, vmax = masked_min_max(jnp.arange(h, dtype=jnp.float32), per_row > 0)
     d_obj_mean = stats.depth_sum / jnp.maximum(n_depth, 1)
     d_obj_mean = jnp.where(n_depth > 0, d_obj_mean, jnp.maximum(background, 0.5))
     px_per_m = k.fx / d_obj_mean
@@ -701,91 +440,59 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
     cols = left + stride * jnp.arange(ww)
     d_w = depth.at[rows[:, None], cols[None, :]].get(mode="fill", fill_value=0.0)  # outside the image: a hole
     m_w = labels.at[rows[:, None], cols[None, :]].get(mode="fill", fill_value=0) == label
-    ok_w = tiles_lib.valid_depth(d_w)
     pixel = stride.astype(jnp.float32)
-    larger_than_window = (n > 0) & (
-        (umin < left) | (umax > cols[-1]) | (vmin < top) | (vmax > rows[-1])
-    )
     vs, us = jnp.meshgrid(rows.astype(jnp.float32), cols.astype(jnp.float32), indexing="ij")  # image pixels
+    return Window(
+        depth=d_w,
+        mask=m_w,
+        us=us,
+        vs=vs,
+        origin=jnp.stack([cols[0], rows[0]]),
+        pixel=pixel,
+        margin_px=margin_px,
+        object_depth=d_obj_mean,
+        background=background,
+        geometry=window_geometry(us, vs, m_w, pixel),
+    )
 
-    geo = _mask_geometry(us, vs, m_w, pixel)
-    centroid, phi, x, y, free_ratio, box_center = geo.centroid, geo.rotation, geo.x, geo.y, geo.free_ratio, geo.box_center
-    xmin, xmax, ymin, ymax = geo.box
-    box_w, box_l = xmax - xmin + pixel, ymax - ymin + pixel
 
-    layout = tiles_lib.IAF17 if method == "idt" else tiles_lib.MAF9
-    branch = jnp.int32(BRANCH_BASELINE)
-    tile_reference = background
-    chosen_member = m_w
-    free_classes = None
-    class_angles = None
+@full_precision
+def _plan(depth, labels, label, stats: LabelStats, model, background, method, config: PlannerConfig) -> Grasp:
+    """Plans the object ``labels == label``; ``stats`` are its :func:`label_stats`."""
+    win = _window(depth, labels, label, stats, background, config)
+    proposal = PROPOSALS[method](win, model, config)
+    return _finish(win, proposal, stats, config)
 
-    if method == "pca":
-        center, angle_obj, rot = centroid, jnp.float32(0.0), phi
-        quality = background - d_obj_mean
-    elif method == "maf":
-        umin, umax = _masked_min_max(us, m_w)  # on the samples, as the idt box
-        vmin, vmax = _masked_min_max(vs, m_w)
-        area = tiles_lib.ObjectArea(
-            jnp.stack([(umin + umax) / 2, (vmin + vmax) / 2]),
-            jnp.stack([(umax - umin + pixel) / 2, (vmax - vmin + pixel) / 2]),
-            jnp.float32(0.0),
-        )
-        image_frame = tiles_lib.grid_frame(jnp.zeros(2), jnp.float32(0.0), (cols[0], rows[0]), pixel)  # x = u, y = v
-        mean, count = tiles_lib.shared_frame_area_means(
-            d_w, image_frame, area.center[None], area.half_extent[None], margin_px, layout
-        )
-        tile = jax.tree.map(lambda a: a[0], tiles_lib.tile_from_means(mean, count, layout))
-        angle_obj = gpem.predict_angle(model, tile.image[None])[0]
-        center, rot = area.center, jnp.float32(0.0)
-        d_env, d_obj = _ring_stats(tile.area_depth, tile.valid, layout)
-        quality, tile_reference = d_env - d_obj, tile.reference
-        free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
-    else:  # idt
-        s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
-        c_xy, c_half, c_band, c_valid, c_of_pixel = _divided_candidates(x, y, m_w, (xmin, xmax, ymin, ymax), config, s, pixel)
-        c_center = jax.vmap(lambda p: _to_image(centroid, p, phi))(c_xy)
-        # The whole box first, then every subarea: all share the PCA frame, so one pass.
-        box_xy = jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2])
-        centers_xy = jnp.concatenate([box_xy[None], c_xy])
-        halves = jnp.concatenate([jnp.stack([box_w / 2, box_l / 2])[None], c_half])
-        window_frame = tiles_lib.grid_frame(centroid, phi, (cols[0], rows[0]), pixel)
-        mean, count = tiles_lib.shared_frame_area_means(d_w, window_frame, centers_xy, halves, margin_px, layout)
-        # GQ needs only the area depths; the tile image and GPEM only for the winner.
-        _, filled, _ = tiles_lib.normalise_areas(mean, count > 0, layout)
-        d_env, d_obj = _ring_stats(filled, count > 0, layout)
-        gq = d_env - d_obj
-        c_gq = grasp_quality(d_env[1:], d_obj[1:], c_band, s, config.edge_discount)
-        c_gq = jnp.where(c_valid & jnp.isfinite(c_gq), c_gq, -jnp.inf)
-        best = jnp.argmax(c_gq)
-        divided = (free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
-        pick = jnp.where(divided, best + 1, 0)
-        tile = tiles_lib.tile_from_means(mean[pick], count[pick], layout)
-        center = jnp.concatenate([box_center[None], c_center])[pick]
-        angle_obj, rot = gpem.predict_angle(model, tile.image[None])[0], phi
-        quality = jnp.where(divided, c_gq[best], gq[0])
-        tile_reference = tile.reference
-        chosen_member = jnp.where(divided, c_of_pixel == best, m_w)
-        branch = jnp.where(divided, BRANCH_DIVIDED, BRANCH_WHOLE).astype(jnp.int32)
-        free_classes, class_angles = _free_class_mask(tile, layout, config.obstacle_threshold_m), layout
+
+def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) -> Grasp:
+    """Every method's finishing step: the opening from the chord along the closing line
+    (turning to a free direction of the tile when the object is wider than the stroke), the
+    grasp point moved to the chord's middle, the finger-tip depth, and the reason code."""
+    h, w = stats.per_row.shape[0], stats.per_col.shape[0]
+    k = config.intrinsics
+    per_col, per_row = stats.per_col, stats.per_row
+    n, n_depth = jnp.sum(per_row), stats.with_depth
+    touches_border = (per_row[0] > 0) | (per_row[-1] > 0) | (per_col[0] > 0) | (per_col[-1] > 0)
+    umin, umax = masked_min_max(jnp.arange(w, dtype=jnp.float32), per_col > 0)
+    vmin, vmax = masked_min_max(jnp.arange(h, dtype=jnp.float32), per_row > 0)
+    larger_than_window = (n > 0) & (
+        (umin < win.us[0, 0]) | (umax > win.us[0, -1]) | (vmin < win.vs[0, 0]) | (vmax > win.vs[-1, 0])
+    )
+    d_w, m_w, us, vs, pixel, background = win.depth, win.mask, win.us, win.vs, win.pixel, win.background
+    ok_w = tiles_lib.valid_depth(d_w)
+    center, angle = p.center, p.angle
 
     # Angle, with a fallback to another free direction when the object is too wide.
-    angle = camera_lib.wrap_half_pi(angle_obj + rot)
-    top_depth = jnp.min(jnp.where(chosen_member & ok_w, d_w, jnp.inf))
-    top_depth = jnp.where(jnp.isfinite(top_depth), top_depth, d_obj_mean)
+    top_depth = jnp.min(jnp.where(p.member & ok_w, d_w, jnp.inf))
+    top_depth = jnp.where(jnp.isfinite(top_depth), top_depth, win.object_depth)
     m_per_sample = top_depth / k.fx * pixel
     # Metric extents: back-project every window pixel with its own depth (holes: the top's).
     d_metric = jnp.where(ok_w, d_w, top_depth)
     xs = (us - k.cx) * d_metric / k.fx
     ys = (vs - k.cy) * d_metric / k.fy
     center_m = (center - jnp.stack([k.cx, k.cy])) * top_depth / jnp.stack([k.fx, k.fy])
-    if class_angles is None:
-        candidates = angle[None]
-        allowed = jnp.ones(1, bool)
-    else:
-        cls = jnp.asarray(datagen.class_angles_rad(class_angles))
-        candidates = jnp.concatenate([angle[None], camera_lib.wrap_half_pi(cls + rot)])
-        allowed = jnp.concatenate([jnp.ones(1, bool), free_classes])
+    candidates = jnp.concatenate([angle[None], p.alt_angles])
+    allowed = jnp.concatenate([jnp.ones(1, bool), p.alt_free])
     half_pad_m = 0.5 * config.finger_width_m
     chord_lo, chord_hi = jax.vmap(lambda a: _strip_chord(xs, ys, m_w, center_m, a, half_pad_m, m_per_sample))(candidates)
     extents = chord_hi - chord_lo
@@ -804,8 +511,8 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
     grasp_depth = top_depth + insertion_depth(jnp.where(background > 0, background - top_depth, 0.0), config)
     grasp_depth = jnp.where(background > 0, jnp.minimum(grasp_depth, background - config.table_clearance_m), grasp_depth)
 
-    no_free = (background - tile_reference) > config.obstacle_threshold_m  # pca: reference = background
-    no_window_depth = ~jnp.any(chosen_member & ok_w)
+    no_free = (background - p.tile_reference) > config.obstacle_threshold_m  # pca: reference = background
+    no_window_depth = ~jnp.any(p.member & ok_w)
     no_background = ~(background > top_depth)  # no table estimate, or one not below the object
     zero_width = ~(extent_m > 0)
     above_top = ~(grasp_depth > top_depth)
@@ -831,19 +538,39 @@ def _plan(depth, labels, label, stats: _LabelStats, model, background, method, c
     def finite(a, fill=0.0):
         return jnp.where(jnp.isfinite(a), a, fill).astype(jnp.float32)
 
-    uv = center
     return Grasp(
-        u=finite(uv[0]),
-        v=finite(uv[1]),
+        u=finite(center[0]),
+        v=finite(center[1]),
         angle=finite(angle),
         width=finite(width),
         depth=finite(grasp_depth),
-        quality=finite(jnp.where(valid, quality, 0.0)),
+        quality=finite(jnp.where(valid, p.quality, 0.0)),
         valid=valid,
-        branch=branch,
+        branch=p.branch,
         reason=reason,
-        free_ratio=finite(free_ratio),
+        free_ratio=finite(win.geometry.free_ratio),
     )
+
+
+def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
+    """The object's chord along the line through ``center`` at image ``angle``: where its
+    mask points within ``half_width`` of that line (the finger pads' footprint) begin and
+    end along it, metres from ``center`` -> (lo, hi), lo <= hi; (0, 0) when none is.
+
+    ``xs``, ``ys`` are the pixels back-projected onto the camera's x-y plane (metres, from
+    each pixel's own depth), so the side walls a perspective camera sees of a tall object
+    land where the walls are instead of widening the object; half of ``pixel_size``
+    (metres) is added at each end for the width of the end pixels."""
+    d = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
+    du, dv = xs - center[0], ys - center[1]
+    along = du * d[0] + dv * d[1]
+    across = -du * d[1] + dv * d[0]
+    sel = mask & (jnp.abs(across) <= half_width)
+    lo, hi = masked_min_max(along, sel)
+    some = jnp.any(sel)
+    return jnp.where(some, lo - 0.5 * pixel_size, 0.0), jnp.where(some, hi + 0.5 * pixel_size, 0.0)
+
+
 
 
 def insertion_depth(height_m, config: PlannerConfig = PlannerConfig()):

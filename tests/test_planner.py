@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from idt_jax import camera, datagen, planner
+from idt_jax import camera, datagen, label_stats, planner
 from idt_jax.planner import PlannerConfig
 from idt_jax.tiles import IAF17
 
@@ -371,7 +371,7 @@ def test_label_statistics_match_numpy(impl):
     depth = rng.uniform(0.3, 1.0, (48, 64)).astype(np.float32)
     depth[rng.random((48, 64)) < 0.1] = 0.0
     depth[rng.random((48, 64)) < 0.1] = np.nan
-    fn = {"one_pass": planner._label_stats_one_pass, "per_label": planner._label_stats_per_label}[impl]
+    fn = {"one_pass": label_stats.one_pass, "per_label": label_stats.per_label}[impl]
     stats = jax.jit(fn, static_argnums=2)(jnp.asarray(depth), jnp.asarray(labels), 5)
     ok = np.isfinite(depth) & (depth > 0)
     for k in range(5):

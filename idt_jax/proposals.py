@@ -1,0 +1,254 @@
+"""The per-method part of planning one object: each method proposes a grasp point, a
+closing direction and a quality (Section 4 of the paper, DESIGN.md section 7); the planner's
+shared finishing step (:func:`idt_jax.planner._finish`) sizes the opening, moves the point
+to the middle of the chord, sets the depth and decides validity.
+
+* :func:`propose_idt` (the paper): IAF17 tile of the rotated box, or, when the free-space
+  ratio is at least the threshold, of the best subarea of the divided box by GQ.
+* :func:`propose_maf` (reference [10]): MAF9 tile of the mask's axis-aligned box.
+* :func:`propose_pca`: the centroid, closing across the minor axis.
+
+Every proposal sees the object through a :class:`Window` of samples and returns one
+:class:`Proposal`. Pure and jit-able.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from idt_jax import camera as camera_lib
+from idt_jax import datagen, gpem
+from idt_jax import tiles as tiles_lib
+from idt_jax.mask_geometry import MaskGeometry, masked_min_max, to_image
+
+BRANCH_WHOLE, BRANCH_DIVIDED, BRANCH_BASELINE = 0, 1, 2
+
+
+@struct.dataclass
+class Window:
+    """An object seen through the planner's static window of (h, w) samples, ``pixel``
+    image pixels apart.
+
+    Attributes:
+      depth: (h, w) metres (0 = no reading, also outside the image).
+      mask: (h, w) bool, the object's samples.
+      us, vs: (h, w) image pixel coordinates of each sample.
+      origin: (2,) image (u, v) of sample (0, 0).
+      pixel: () the stride, image pixels per sample.
+      margin_px: () the context margin around the object area, image pixels.
+      object_depth: () mean depth of the object on the whole image, metres.
+      background: () table depth, metres.
+      geometry: the mask's :class:`~idt_jax.mask_geometry.MaskGeometry` in this window.
+    """
+
+    depth: jax.Array
+    mask: jax.Array
+    us: jax.Array
+    vs: jax.Array
+    origin: jax.Array
+    pixel: jax.Array
+    margin_px: jax.Array
+    object_depth: jax.Array
+    background: jax.Array
+    geometry: MaskGeometry
+
+
+@struct.dataclass
+class Proposal:
+    """One method's grasp of one object, before the finishing step.
+
+    Attributes:
+      center: (2,) image (u, v) grasp point.
+      angle: () closing direction, image radians in [-pi/2, pi/2).
+      quality: () GQ (idt, maf: ring depth minus object depth) or height (pca), metres.
+      tile_reference: () the chosen tile's free-space reference (pca: the background).
+      member: (h, w) bool, the window samples of the chosen area (its top sets the depth).
+      branch: () int32, ``BRANCH_WHOLE``, ``BRANCH_DIVIDED`` or ``BRANCH_BASELINE``.
+      alt_angles: (K,) image angles the tile shows free (K = 0 for pca): where the planner
+        may turn when the object is too wide along ``angle``.
+      alt_free: (K,) bool, whether each of them is free.
+    """
+
+    center: jax.Array
+    angle: jax.Array
+    quality: jax.Array
+    tile_reference: jax.Array
+    member: jax.Array
+    branch: jax.Array
+    alt_angles: jax.Array
+    alt_free: jax.Array
+
+
+def _tile_alternatives(tile, layout, rotation, threshold_m):
+    """(image angles, free) of every class of ``layout``'s tile, in image radians."""
+    cls = jnp.asarray(datagen.class_angles_rad(layout))
+    return camera_lib.wrap_half_pi(cls + rotation), free_class_mask(tile, layout, threshold_m)
+
+
+def propose_pca(win: Window, model, config) -> Proposal:
+    """The mask centroid, closing across the minor axis; quality = object height."""
+    del model
+    geo = win.geometry
+    return Proposal(
+        center=geo.centroid,
+        angle=camera_lib.wrap_half_pi(jnp.float32(0.0) + geo.rotation),
+        quality=win.background - win.object_depth,
+        tile_reference=win.background,
+        member=win.mask,
+        branch=jnp.int32(BRANCH_BASELINE),
+        alt_angles=jnp.zeros(0, jnp.float32),
+        alt_free=jnp.zeros(0, bool),
+    )
+
+
+def propose_maf(win: Window, model, config) -> Proposal:
+    """MAF9 tile of the mask's axis-aligned box (on the samples), its GPEM's angle in image
+    axes (MAF's 0 is +u), grasp at the box centre."""
+    layout = tiles_lib.MAF9
+    us, vs, m_w, pixel = win.us, win.vs, win.mask, win.pixel
+    umin, umax = masked_min_max(us, m_w)
+    vmin, vmax = masked_min_max(vs, m_w)
+    area = tiles_lib.ObjectArea(
+        jnp.stack([(umin + umax) / 2, (vmin + vmax) / 2]),
+        jnp.stack([(umax - umin + pixel) / 2, (vmax - vmin + pixel) / 2]),
+        jnp.float32(0.0),
+    )
+    image_frame = tiles_lib.grid_frame(jnp.zeros(2), jnp.float32(0.0), (win.origin[0], win.origin[1]), pixel)  # x = u, y = v
+    mean, count = tiles_lib.shared_frame_area_means(
+        win.depth, image_frame, area.center[None], area.half_extent[None], win.margin_px, layout
+    )
+    tile = jax.tree.map(lambda a: a[0], tiles_lib.tile_from_means(mean, count, layout))
+    angle_obj = gpem.predict_angle(model, tile.image[None])[0]
+    rot = jnp.float32(0.0)
+    d_env, d_obj = ring_stats(tile.area_depth, tile.valid, layout)
+    alt_angles, alt_free = _tile_alternatives(tile, layout, rot, config.obstacle_threshold_m)
+    return Proposal(
+        center=area.center,
+        angle=camera_lib.wrap_half_pi(angle_obj + rot),
+        quality=d_env - d_obj,
+        tile_reference=tile.reference,
+        member=m_w,
+        branch=jnp.int32(BRANCH_BASELINE),
+        alt_angles=alt_angles,
+        alt_free=alt_free,
+    )
+
+
+def propose_idt(win: Window, model, config) -> Proposal:
+    """IAF17 of the rotated box (branch 0) or, when ``r_f >= free_ratio_threshold``, of the
+    subarea of the divided box with the largest GQ (branch 1); the GPEM's angle in the PCA
+    frame."""
+    layout = tiles_lib.IAF17
+    geo, pixel = win.geometry, win.pixel
+    xmin, xmax, ymin, ymax = geo.box
+    box_w, box_l = xmax - xmin + pixel, ymax - ymin + pixel
+    centroid, phi = geo.centroid, geo.rotation
+    s = jnp.clip(jnp.round(box_l / config.n_div_px), 1, config.max_subareas).astype(jnp.int32)
+    c_xy, c_half, c_band, c_valid, c_of_pixel = divided_candidates(geo.x, geo.y, win.mask, (xmin, xmax, ymin, ymax), config, s, pixel)
+    c_center = jax.vmap(lambda p: to_image(centroid, p, phi))(c_xy)
+    # The whole box first, then every subarea: all share the PCA frame, so one pass.
+    box_xy = jnp.stack([(xmin + xmax) / 2, (ymin + ymax) / 2])
+    centers_xy = jnp.concatenate([box_xy[None], c_xy])
+    halves = jnp.concatenate([jnp.stack([box_w / 2, box_l / 2])[None], c_half])
+    window_frame = tiles_lib.grid_frame(centroid, phi, (win.origin[0], win.origin[1]), pixel)
+    mean, count = tiles_lib.shared_frame_area_means(win.depth, window_frame, centers_xy, halves, win.margin_px, layout)
+    # GQ needs only the area depths; the tile image and GPEM only for the winner.
+    _, filled, _ = tiles_lib.normalise_areas(mean, count > 0, layout)
+    d_env, d_obj = ring_stats(filled, count > 0, layout)
+    gq = d_env - d_obj
+    c_gq = grasp_quality(d_env[1:], d_obj[1:], c_band, s, config.edge_discount)
+    c_gq = jnp.where(c_valid & jnp.isfinite(c_gq), c_gq, -jnp.inf)
+    best = jnp.argmax(c_gq)
+    divided = (geo.free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
+    pick = jnp.where(divided, best + 1, 0)
+    tile = tiles_lib.tile_from_means(mean[pick], count[pick], layout)
+    angle_obj = gpem.predict_angle(model, tile.image[None])[0]
+    alt_angles, alt_free = _tile_alternatives(tile, layout, phi, config.obstacle_threshold_m)
+    return Proposal(
+        center=jnp.concatenate([geo.box_center[None], c_center])[pick],
+        angle=camera_lib.wrap_half_pi(angle_obj + phi),
+        quality=jnp.where(divided, c_gq[best], gq[0]),
+        tile_reference=tile.reference,
+        member=jnp.where(divided, c_of_pixel == best, win.mask),
+        branch=jnp.where(divided, BRANCH_DIVIDED, BRANCH_WHOLE).astype(jnp.int32),
+        alt_angles=alt_angles,
+        alt_free=alt_free,
+    )
+
+
+PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca}
+LAYOUTS = {"idt": tiles_lib.IAF17, "maf": tiles_lib.MAF9}
+
+
+def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
+    """The paper's GQ (eq. 4-5): ``d_env - d_obj``, times ``edge_discount`` for the first and
+    last band. All arrays broadcast; metres."""
+    edge = (band == 0) | (band == n_bands - 1)
+    return jnp.where(edge, edge_discount, 1.0) * (d_env - d_obj)
+
+
+def ring_stats(area_depth, valid, layout):
+    """Mean ring depth over valid ring areas (d_env) and the object-area depth (d_obj), from
+    a tile's (..., A) filled area depths and validity."""
+    ring = jnp.asarray(layout.ring_area)
+    rv = valid[..., ring]
+    d_env = jnp.sum(jnp.where(rv, area_depth[..., ring], 0.0), -1) / jnp.maximum(jnp.sum(rv, -1), 1)
+    return d_env, area_depth[..., layout.object_area]
+
+
+def free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
+    """(P,) bool: classes whose two ring cells read as free in this tile."""
+    free = tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m
+    p = layout.n_pairs
+    pair_free = free[:p] & free[p:]
+    cls = datagen.class_of_pair(layout)
+    return jnp.zeros(p, bool).at[jnp.asarray(cls)].set(pair_free)
+
+
+def divided_candidates(x, y, mask, box, config, s, pixel):
+    """Subareas of the divided branch: bands along the major axis, pieces within a band.
+
+    ``x``, ``y``: object-frame coordinates (image pixels) of samples ``pixel`` pixels apart.
+
+    Returns per candidate (C = max_subareas * pieces_per_band): centre (C, 2) and half
+    extents (C, 2) in the object frame, band index (C,), validity (C,), and the (H, W)
+    candidate id of every pixel (C for pixels in none).
+    """
+    xmin, xmax, ymin, ymax = box
+    s_max, k = config.max_subareas, config.pieces_per_band
+    length = ymax - ymin + pixel
+    band_h = length / s
+    band = jnp.clip(jnp.floor((y - (ymin - 0.5 * pixel)) / band_h), 0, s - 1).astype(jnp.int32)
+    gap = config.piece_gap_px * pixel  # samples `pixel` apart: a gap of 1 bin is no gap
+    n_bins = int(np.ceil(1.5 * config.window_px / config.piece_gap_px)) + 2
+    bin_ = jnp.clip(jnp.floor((x - (xmin - 0.5 * pixel)) / gap), 0, n_bins - 1).astype(jnp.int32)
+    flat = jnp.where(mask, band * n_bins + bin_, s_max * n_bins).reshape(-1)
+    occ = jax.ops.segment_sum(jnp.ones_like(flat), flat, num_segments=s_max * n_bins + 1)[:-1]
+    occ = occ.reshape(s_max, n_bins) > 0
+    start = occ & ~jnp.pad(occ, ((0, 0), (1, 0)))[:, :-1]
+    run_of_bin = jnp.where(occ, jnp.cumsum(start, axis=1) - 1, -1)  # (S, B)
+    max_runs = n_bins // 2 + 1
+    pix_run = run_of_bin[band, bin_]  # (H, W)
+    seg = jnp.where(mask & (pix_run >= 0), band * max_runs + pix_run, s_max * max_runs).reshape(-1)
+    run_count = jax.ops.segment_sum(jnp.ones_like(seg), seg, num_segments=s_max * max_runs + 1)[:-1]
+    run_count = run_count.reshape(s_max, max_runs)
+    top_count, top_run = jax.lax.top_k(run_count, k)  # (S, K), largest pieces first
+    # Candidate id of every mask pixel (C when it is in no kept piece).
+    match = (pix_run[..., None] == top_run[band]) & (top_count[band] > 0) & mask[..., None]  # (H, W, K)
+    piece = jnp.argmax(match, axis=-1)
+    n_cand = s_max * k
+    cand = jnp.where(jnp.any(match, -1), band * k + piece, n_cand)
+    flat_cand, flat_x = cand.reshape(-1), x.reshape(-1)
+    cx_min = jax.ops.segment_min(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
+    cx_max = jax.ops.segment_max(flat_x, flat_cand, num_segments=n_cand + 1)[:-1]
+    band_of = jnp.arange(s_max * k) // k
+    valid = (top_count.reshape(-1) > 0) & (band_of < s)
+    y_lo = ymin - 0.5 * pixel + band_of * band_h
+    center = jnp.stack([(cx_min + cx_max) / 2, y_lo + band_h / 2], -1)
+    half = jnp.stack([(cx_max - cx_min + pixel) / 2, jnp.broadcast_to(band_h / 2, cx_min.shape)], -1)
+    center = jnp.where(valid[:, None], center, 0.0)
+    half = jnp.where(valid[:, None], half, 1.0)
+    return center, half, band_of, valid, cand
