@@ -18,12 +18,8 @@ its slots the shapes, masses and inertias of the objects it drew (batched model 
 in every world; a model with all 14 objects of exp2 (9 of them parked) has nv 92 against
 38, and stepped about half as fast.
 
-Scene sampling (``reset``): ``num_objects`` distinct objects of the set, placed one after
-another, each touching the pack at a gap drawn from ``gap_m`` (default 2-8 mm, narrower than
-a 9 mm finger pad) next to an object already placed, at a random yaw; the candidate closest
-to the workspace centre among those that keep every gap >= ``gap_m[0]`` and stay inside the
-workspace wins. Footprints are discs that contain each object's top view (a little
-generously), so the true gaps are at least the drawn ones. Then the physics settles.
+Scene sampling (``reset``): a packed layout (:mod:`envs.placement`: objects touching the pack
+at 2-8 mm gaps by default, narrower than a 9 mm finger pad), then the physics settles.
 """
 
 from __future__ import annotations
@@ -40,7 +36,7 @@ from flax import struct
 from mujoco import mjx
 
 from envs import grasp_execution as ge
-from envs import gripper, objects, scene
+from envs import gripper, objects, placement, scene
 from idt_jax import camera as camera_lib
 from idt_jax import planner as planner_lib
 from idt_jax.numerics import full_precision
@@ -144,11 +140,7 @@ class ClutterEnv:
         self.intrinsics = camera_lib.Intrinsics().scaled(c.image_width, c.image_height)
         self.T_world_camera = camera_lib.look_down_extrinsics(jnp.array([0.0, 0.0, c.camera_height_m]))
         self.q_home = jnp.asarray(ge.home_configuration())
-        # Footprint discs per object, padded: (n_set, max_discs, 3) and a validity mask.
-        discs = [s.footprint_discs() for s in specs]
-        m = max(len(x) for x in discs)
-        self._discs = jnp.asarray(np.stack([np.pad(x, ((0, m - len(x)), (0, 0))) for x in discs]), jnp.float32)
-        self._disc_ok = jnp.asarray(np.stack([np.arange(m) < len(x) for x in discs]))
+        self._discs, self._disc_ok = placement.footprints(specs)
         self._geom_body = jnp.asarray(self.handles.geom_body)
         self._object_body = jnp.asarray(self.handles.object_body)
         # Each object's weight (N), for holding a parked slot up.
@@ -273,11 +265,6 @@ class ClutterEnv:
         return model
 
     # ------------------------------------------------------------------ reset
-    def _placed_discs(self, obj, x, y, yaw):
-        d = self._discs[obj]
-        c, s = jnp.cos(yaw), jnp.sin(yaw)
-        return jnp.stack([x + c * d[:, 0] - s * d[:, 1], y + s * d[:, 0] + c * d[:, 1], d[:, 2]], -1)
-
     def object_mask(self, names) -> np.ndarray:
         """(len(object_names),) bool: which of this env's objects ``names`` (a set name such
         as "exp1" or a list of object names) selects, for ``reset(key, object_mask)``."""
@@ -292,79 +279,10 @@ class ClutterEnv:
 
     def _sample_layout(self, key, object_mask=None):
         c = self.config
-        n, k_cand = int(c.num_objects), int(c.placement_candidates)
-        hx, hy = c.workspace_half_extent_m
-        key_objs, key_first, key_rest = jax.random.split(key, 3)
-        # n distinct objects, uniformly among those the mask allows.
-        draw = jax.random.uniform(key_objs, (len(self.object_names),))
-        if object_mask is not None:
-            draw = jnp.where(jnp.asarray(object_mask, bool), draw, 2.0)
-        slot_object = jnp.argsort(draw)[:n].astype(jnp.int32)
-        m = self._discs.shape[1]
-        placed = jnp.zeros((n, m, 3))
-        placed_ok = jnp.zeros((n, m), bool)
-
-        def clearance(discs, ok, placed, placed_ok):
-            dist = jnp.linalg.norm(discs[:, None, None, :2] - placed[None, :, :, :2], axis=-1)
-            gap = dist - discs[:, None, None, 2] - placed[None, :, :, 2]
-            valid = ok[:, None, None] & placed_ok[None]
-            return jnp.min(jnp.where(valid, gap, jnp.inf))
-
-        def inside(discs, ok):
-            out = (jnp.abs(discs[:, 0]) + discs[:, 2] > hx) | (jnp.abs(discs[:, 1]) + discs[:, 2] > hy)
-            return ~jnp.any(out & ok)
-
-        kf = jax.random.split(key_first, 3)
-        x0 = jax.random.uniform(kf[0], (), minval=-0.02, maxval=0.02)
-        y0 = jax.random.uniform(kf[1], (), minval=-0.02, maxval=0.02)
-        yaw0 = jax.random.uniform(kf[2], (), minval=-jnp.pi, maxval=jnp.pi)
-        poses = jnp.zeros((n, 3)).at[0].set(jnp.stack([x0, y0, yaw0]))
-        placed = placed.at[0].set(self._placed_discs(slot_object[0], x0, y0, yaw0))
-        placed_ok = placed_ok.at[0].set(self._disc_ok[slot_object[0]])
-        all_ok = inside(placed[0], placed_ok[0])
-
-        for i in range(1, n):  # n is small and static
-            ki = jax.random.split(jax.random.fold_in(key_rest, i), 4)
-            obj = slot_object[i]
-            anchor = jax.random.randint(ki[0], (k_cand,), 0, i)
-            direction = jax.random.uniform(ki[1], (k_cand,), minval=-jnp.pi, maxval=jnp.pi)
-            yaw = jax.random.uniform(ki[2], (k_cand,), minval=-jnp.pi, maxval=jnp.pi)
-            gap = jax.random.uniform(ki[3], (k_cand,), minval=c.gap_m[0], maxval=c.gap_m[1])
-            ok = self._disc_ok[obj]
-
-            def candidate(anchor, direction, yaw, gap):
-                ax, ay = poses[anchor, 0], poses[anchor, 1]
-                ux, uy = jnp.cos(direction), jnp.sin(direction)
-
-                def clear_at(r):
-                    discs = self._placed_discs(obj, ax + r * ux, ay + r * uy, yaw)
-                    return clearance(discs, ok, placed, placed_ok)
-
-                # Walk out from the anchor until the clearance reaches the drawn gap
-                # (bisection on r; clearance grows with r once clear of the pack).
-                lo, hi = jnp.float32(0.0), jnp.float32(0.6)
-
-                def bisect(_, lh):
-                    lo, hi = lh
-                    mid = 0.5 * (lo + hi)
-                    far_enough = clear_at(mid) >= gap
-                    return jnp.where(far_enough, lo, mid), jnp.where(far_enough, mid, hi)
-
-                lo, hi = jax.lax.fori_loop(0, 20, bisect, (lo, hi))
-                x, y = ax + hi * ux, ay + hi * uy
-                discs = self._placed_discs(obj, x, y, yaw)
-                good = (clear_at(hi) >= c.gap_m[0] - 1e-4) & inside(discs, ok)
-                return jnp.stack([x, y, yaw]), good
-
-            cand, good = jax.vmap(candidate)(anchor, direction, yaw, gap)
-            score = jnp.where(good, jnp.hypot(cand[:, 0], cand[:, 1]), jnp.inf)
-            best = jnp.argmin(score)
-            pose = cand[best]
-            all_ok = all_ok & good[best]
-            poses = poses.at[i].set(pose)
-            placed = placed.at[i].set(self._placed_discs(obj, pose[0], pose[1], pose[2]))
-            placed_ok = placed_ok.at[i].set(ok)
-        return slot_object, poses, all_ok
+        return placement.sample_layout(
+            key, self._discs, self._disc_ok, num_objects=int(c.num_objects), candidates=int(c.placement_candidates),
+            half_extent_m=tuple(c.workspace_half_extent_m), gap_m=tuple(c.gap_m), object_mask=object_mask,
+        )
 
     def _object_qpos(self, qpos, slot, x, y, z, yaw):
         """qpos with slot ``slot`` (0-based) at (x, y, z) and turned ``yaw`` about z."""
@@ -567,24 +485,6 @@ class ClutterEnv:
             pads_hit=pads_hit,
         )
         return new_state, step_info
-
-
-def kept_and_reference_contacts(env: ClutterEnv, state: State):
-    """The contact budget's check: -> (geom pairs MJX kept in ``state``, touching or within
-    1 mm; geom pairs C MuJoCo finds penetrating in the same state on the world's own model,
-    ``env.mj_model``). Pairs are sorted (geom1, geom2) tuples; every reference pair should
-    be kept. One world, NumPy (not jit-able); MJX's JAX implementation only."""
-    if env.config.physics_impl != "jax":
-        raise NotImplementedError("kept_and_reference_contacts reads the JAX implementation's per-world contact list")
-    contact = state.data._impl.contact
-    dist, g1, g2 = (np.asarray(x) for x in (contact.dist, contact.geom1, contact.geom2))
-    kept = {tuple(sorted((int(a), int(b)))) for a, b, dd in zip(g1, g2, dist) if dd < 1e-3}
-    m = env.mj_model(state.slot_object)
-    d = mujoco.MjData(m)
-    d.qpos[:] = np.asarray(state.data.qpos)
-    mujoco.mj_forward(m, d)
-    reference = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in d.contact[: d.ncon] if c.dist < 0}
-    return kept, reference
 
 
 def where_state(flag, new: State, old: State) -> State:

@@ -13,7 +13,7 @@ import argparse
 import jax
 
 import envs
-from envs import clutter
+from envs import contact_check
 
 
 def main():
@@ -27,7 +27,7 @@ def main():
     reset = jax.jit(env.reset)
     bad = 0
     for k in range(a.scenes):
-        kept, reference = clutter.kept_and_reference_contacts(env, reset(jax.random.PRNGKey(100 + k)))
+        kept, reference = contact_check.kept_and_reference_contacts(env, reset(jax.random.PRNGKey(100 + k)))
         lost = reference - kept
         bad += bool(lost)
         print(f"scene {k}: {len(reference)} touching pairs in C MuJoCo, {len(lost)} not kept by MJX {sorted(lost)}")

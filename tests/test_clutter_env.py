@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter, objects, scene
+from envs import clutter, contact_check, objects, scene
 from envs import grasp_execution as ge
 from idt_jax import planner
 
@@ -121,7 +121,7 @@ def test_spare_geoms_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, s
             layout = objects.slotted(objects.OBJECTS[env.object_names[int(obj)]])
             spares |= {int(g) for g, geom in zip(_slot_geoms(env, slot), layout.geoms) if geom.spare}
         assert len(spares) >= 5 * (len(objects.SLOT_TEMPLATE) - 4)  # no object uses more than 4 entries
-        kept, reference = clutter.kept_and_reference_contacts(env, state)
+        kept, reference = contact_check.kept_and_reference_contacts(env, state)
         assert not {g for pair in kept for g in pair} & spares
         assert reference, "a settled scene rests on the table"
         assert not {g for pair in reference for g in pair} & spares
