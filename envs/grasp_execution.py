@@ -90,9 +90,35 @@ class GraspSchedule:
         if not self.stop_force_n > 0 or not self.stop_penetration_m > 0:
             raise ValueError("GraspSchedule.stop_force_n and stop_penetration_m must be > 0")
 
+    def arm(self) -> "ArmModel":
+        """This schedule's arm model as data (see :class:`ArmModel`)."""
+        return arm_model(self.stop, self.stop_force_n, self.stop_penetration_m)
+
     def phase_ends(self):
         ends = np.cumsum([self.settle_s, self.descend_s, self.dwell_s, self.close_s, self.lift_s, self.hold_s])
         return tuple(float(e) for e in ends)
+
+
+@struct.dataclass
+class ArmModel:
+    """The descent's stop (module docstring) as arrays, so that one compiled attempt serves
+    every arm model (pass it to ``execute``; vmap it to compare models in one batch).
+
+    Attributes:
+      stop: () int32 index into :data:`STOP_MODELS`.
+      force_n: () the "force" stop's TCP force limit, newtons.
+      penetration_m: () the "penetration" stop's press depth, metres.
+    """
+
+    stop: jax.Array
+    force_n: jax.Array
+    penetration_m: jax.Array
+
+
+def arm_model(stop: str = "force", force_n: float = 150.0, penetration_m: float = 0.002) -> ArmModel:
+    if stop not in STOP_MODELS:
+        raise ValueError(f"stop must be one of {STOP_MODELS}, got {stop!r}")
+    return ArmModel(jnp.int32(STOP_MODELS.index(stop)), jnp.float32(force_n), jnp.float32(penetration_m))
 
 
 @struct.dataclass
@@ -264,12 +290,14 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
 def make_grasp_executor(
     mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule(), record: bool = False
 ):
-    """-> ``execute(d, command, target, model=None) -> (d, GraspInfo)``; pure, jit- and
-    vmap-able.
+    """-> ``execute(d, command, target, model=None, arm=None) -> (d, GraspInfo)``; pure,
+    jit- and vmap-able.
 
     ``target`` is the index (into ``handles.object_body``) of the object the grasp is for.
     ``model``: the world's own mjx.Model where worlds differ in model fields (the clutter
-    env's object slots); default ``mx``. Timing comes from ``mx`` either way.
+    env's object slots); default ``mx``. Timing comes from ``mx`` either way. ``arm``: an
+    :class:`ArmModel`, default ``schedule.arm()``; as an argument of a jitted function it
+    switches the arm model without recompiling.
     """
     dt = float(mx.opt.timestep) * schedule.control_substeps
     ends = schedule.phase_ends()
@@ -307,8 +335,14 @@ def make_grasp_executor(
         return 0.5 - 0.5 * jnp.cos(jnp.pi * s)
 
     @full_precision
-    def execute(d: mjx.Data, command: GraspCommand, target, model=None):
+    def execute(d: mjx.Data, command: GraspCommand, target, model=None, arm: ArmModel | None = None):
         m = mx if model is None else model
+        arm = schedule.arm() if arm is None else arm
+        by_force, by_penetration = arm.stop == STOP_MODELS.index("force"), arm.stop == STOP_MODELS.index("penetration")
+        guarded = arm.stop != STOP_MODELS.index("none")
+        # The contacts pressed deeper than this are the penetration stop's; the force stop
+        # names the deepest gripper contact's body.
+        press_depth = jnp.where(by_penetration, arm.penetration_m, 0.0)
         x, y, z, yaw = command.x, command.y, command.z, command.yaw
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
         z_pre = z + schedule.approach_height_m
@@ -329,15 +363,9 @@ def make_grasp_executor(
                 z + (z_lift - z) * smooth(ahead, t_close, t_lift),
             )
             # The tool force against the approach: the force stop's reading (and the trace's).
-            force_z = tcp_contact_wrench(d, handles)[2] if schedule.stop == "force" or record else None
-            if schedule.stop == "penetration":
-                pressing, pressed_body = _gripper_pressing(d, schedule.stop_penetration_m)
-            elif schedule.stop == "force":
-                pressing = force_z > schedule.stop_force_n
-                pressed_body = _gripper_pressing(d, 0.0)[1]  # what the deepest gripper contact touches
-            else:
-                pressing, pressed_body = jnp.array(False), jnp.int32(-1)
-            guarded = schedule.stop != "none"
+            force_z = tcp_contact_wrench(d, handles)[2]
+            pressing_deep, pressed_body = _gripper_pressing(d, press_depth)
+            pressing = jnp.where(by_force, force_z > arm.force_n, by_penetration & pressing_deep)
             pressed = guarded & (t < t_dwell) & ~blocked & pressing
             z_stop = jnp.where(pressed, tcp_z, z_stop)
             blocked_by = jnp.where(pressed, pressed_body, blocked_by)

@@ -38,6 +38,7 @@ def _state_with(env, poses):
     return _ARRANGE[id(env)](np.arange(len(poses)), np.asarray(poses, np.float32))
 
 
+@pytest.mark.slow
 def test_depth_and_segmentation_of_known_boxes(env, observe):
     state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
     depth, seg = observe(state)
@@ -109,6 +110,7 @@ def test_unknown_env_name():
         envs.make("ur10_clutter")
 
 
+@pytest.mark.slow
 def test_depth_noise_and_holes(env, observe):
     state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
     clean, seg = (np.asarray(x) for x in observe(state))  # no key: no noise

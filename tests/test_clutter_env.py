@@ -55,6 +55,7 @@ def _gaps(env, state):
     return np.asarray(nearest)
 
 
+@pytest.mark.slow
 def test_scenes_are_dense_settled_and_inside_the_workspace(dense_env, scenes):
     env = dense_env
     hx, hy = env.config.workspace_half_extent_m
@@ -76,11 +77,13 @@ def test_scenes_are_dense_settled_and_inside_the_workspace(dense_env, scenes):
         assert np.sum(gaps < 0.009) >= 3, gaps
 
 
+@pytest.mark.slow
 def test_same_key_same_scene_other_key_other_scene(scenes):
     np.testing.assert_array_equal(np.asarray(scenes["a"].data.qpos), np.asarray(scenes["a_again"].data.qpos))
     assert not np.allclose(np.asarray(scenes["a"].data.qpos), np.asarray(scenes["b"].data.qpos))
 
 
+@pytest.mark.slow
 def test_object_mask_restricts_the_drawn_objects(dense_env, scenes):
     names = {dense_env.object_names[int(o)] for o in np.asarray(scenes["exp1"].slot_object)}
     assert names <= set(envs.objects.OBJECT_SETS["exp1"])
@@ -109,6 +112,7 @@ def cycle_results():
     return env, [cycle(jax.random.PRNGKey(k)) for k in range(3)]
 
 
+@pytest.mark.slow
 def test_spare_geoms_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, scenes):
     """MJX keeps only the deepest max_contact_points contacts of a world: the slot template's
     spare geoms (hidden inside each object) must not take any of them, and every contact C
@@ -161,6 +165,7 @@ def test_objects_that_do_not_fit_the_slot_template_are_refused():
         objects.slotted(four_balls)
 
 
+@pytest.mark.slow
 def test_full_cycle_success_removes_the_object(cycle_results):
     env, results = cycle_results
     successes = 0
@@ -182,6 +187,7 @@ def test_full_cycle_success_removes_the_object(cycle_results):
     assert successes >= 2, [(env.object_names[int(s.slot_object[0])], clutter.ENV_REASONS[int(i.reason)]) for s, _, i, *_ in results]
 
 
+@pytest.mark.slow
 def test_pads_free_sees_a_known_obstacle_under_one_pad(dense_env):
     """A 50 mm red block at the origin, a green box 12 mm beside it along +x. Closing along
     x at a 70 mm opening, the right pad (37-44 mm out) lands in the box; closing along y

@@ -77,6 +77,7 @@ def paper_run(tmp_path_factory, four_device_run):
     return c, evaluation.run(c, progress_bar=False)
 
 
+@pytest.mark.slow
 def test_paper_protocol_summary_and_trials(paper_run):
     c, result = paper_run
     summary = json.load(open(os.path.join(c.workdir, "summary.json")))
@@ -121,29 +122,27 @@ def test_paper_protocol_summary_and_trials(paper_run):
     assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
 
 
-def test_same_config_same_trials(paper_run, tmp_path):
-    c, _ = paper_run
-    again = tiny_config(tmp_path)
-    evaluation.run(again, progress_bar=False)
-    assert open(os.path.join(tmp_path, "trials.jsonl")).read() == open(os.path.join(c.workdir, "trials.jsonl")).read()
-
-
-def test_sweep_writes_one_summary_per_setting(paper_run, tmp_path):
+@pytest.mark.slow
+def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_run, tmp_path):
+    """A sweep of two settings that both resolve to the run above's env (its compiled runner
+    is reused): the first setting is the same config again, so its trials are the run's,
+    row for row (one scene: scene 0's key is the same at any scene count)."""
     c, _ = paper_run
     sweep = tiny_config(tmp_path)
-    # Both settings resolve to the run above's env: the compiled runner is reused.
+    sweep.scenes = 1
     sweep.sweep = ({}, {"depth_noise_std_m": 0.0})
     result = evaluation.run(sweep, progress_bar=False)
     assert [s["setting"] for s in result["settings"]] == [{}, {"depth_noise_std_m": 0.0}]
-    one = json.load(open(os.path.join(c.workdir, "summary.json")))["experiments"]["exp1"]["pca"]
-    for s in result["settings"]:
-        assert s["experiments"]["exp1"]["pca"]["successes"] == one["successes"]
     rows = read_trials(tmp_path)
-    assert sorted({r["setting"] for r in rows}) == [0, 1]
+    again = [r for r in rows if r["setting"] == 0]
+    assert again and again == [r for r in read_trials(c.workdir) if r["scene"] == 0]
+    noise_free = [r for r in rows if r["setting"] == 1]
+    assert [(r["success"], r["reason"]) for r in noise_free] == [(r["success"], r["reason"]) for r in again]
     md = open(os.path.join(tmp_path, "summary.md")).read()
     assert "## Sweep" in md and "depth_noise_std_m=0.0" in md
 
 
+@pytest.mark.slow
 def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     c, _ = paper_run
     proc, workdir = four_device_run
@@ -167,6 +166,7 @@ def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     assert same >= 0.75, same
 
 
+@pytest.mark.slow
 def test_clear_protocol_summary(tmp_path):
     c = tiny_config(tmp_path, "clear")
     result = evaluation.run(c, progress_bar=False)

@@ -45,7 +45,7 @@ CASES = [
     (0.0, 0.0, 0.0, 0.0, 0.0, *FAR, *BRUSH, True, ("ok",)),
     (2.0, 0.0, 0.0, 0.0, 0.0, *FAR, *FAR2, False, ("unreachable",)),
 ]
-PAD_ON_BLOCK, BRUSH_CASE = 6, 7
+NEIGHBOUR_CASE, PAD_ON_BLOCK, BRUSH_CASE = 5, 6, 7
 GRASP_Z, WIDTH = 0.015, 0.075
 
 
@@ -57,7 +57,7 @@ def outcome():
     execute = ge.make_grasp_executor(mx, handles, record=True)
     assert ge.GraspSchedule().stop == "force"
 
-    def attempt(case):
+    def attempt(case, arm):
         x, y, yaw, bx, by, x2, y2, x3, y3 = case
         # Not a compile-time constant: XLA would spend minutes constant-folding physics on it.
         d_init = jax.lax.optimization_barrier(d0)
@@ -66,23 +66,24 @@ def outcome():
             a = handles.object_qpos[i]
             qpos = qpos.at[a : a + 3].set(jnp.stack([px, py, 0.0005]))
         d = scene.forward(mx, d_init.replace(qpos=qpos))
-        return execute(d, ge.GraspCommand(x, y, jnp.float32(GRASP_Z), yaw, jnp.float32(WIDTH)), 0)
+        return execute(d, ge.GraspCommand(x, y, jnp.float32(GRASP_Z), yaw, jnp.float32(WIDTH)), 0, arm=arm)
 
     cases = jnp.asarray([c[:9] for c in CASES], jnp.float32)
-    run = jax.jit(attempt)
+    run = jax.jit(attempt)  # the arm model is an argument: one compilation serves all three
 
     def run_all():
-        outs = [run(c) for c in cases]
+        outs = [run(c, ge.GraspSchedule().arm()) for c in cases]
         return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *outs)
 
     d, info = run_all()
     d_again, info_again = run_all()
-    return handles, cases, d, info, d_again, info_again
+    return handles, cases, d, info, d_again, info_again, run
 
 
 @pytest.mark.parametrize("i", range(len(CASES)))
+@pytest.mark.slow
 def test_grasp_outcome(outcome, i):
-    _, _, _, info, _, _ = outcome
+    _, _, _, info, _, _, _ = outcome
     expect_success, allowed = CASES[i][9], CASES[i][10]
     reason = ge.REASONS[int(info.reason[i])]
     assert bool(info.success[i]) == expect_success, (i, reason, float(info.lift_m[i]))
@@ -97,9 +98,10 @@ def test_grasp_outcome(outcome, i):
         assert blocked_by == -1
 
 
+@pytest.mark.slow
 def test_waypoints_tracked_within_2mm_1deg(outcome):
     """At the end of the dwell (before closing) the TCP is at the grasp pose."""
-    _, cases, _, info, _, _ = outcome
+    _, cases, _, info, _, _, _ = outcome
     s = ge.GraspSchedule()
     k = int(round((s.settle_s + s.descend_s + s.dwell_s) / (2 * 0.004))) - 1
     pos, yaw, _, _, _, _ = info.trace
@@ -110,15 +112,17 @@ def test_waypoints_tracked_within_2mm_1deg(outcome):
     assert np.max(np.abs(np.degrees(yaw_err))) <= 1.0
 
 
+@pytest.mark.slow
 def test_no_nan_and_deterministic(outcome):
-    _, _, d, info, d_again, info_again = outcome
+    _, _, d, info, d_again, info_again, _ = outcome
     assert np.all(np.isfinite(np.asarray(d.qpos))) and np.all(np.isfinite(np.asarray(d.qvel)))
     np.testing.assert_array_equal(np.asarray(d.qpos), np.asarray(d_again.qpos))
     np.testing.assert_array_equal(np.asarray(info.reason), np.asarray(info_again.reason))
 
 
+@pytest.mark.slow
 def test_unreachable_leaves_the_world_untouched(outcome):
-    handles, _, d, info, _, _ = outcome
+    handles, _, d, info, _, _, _ = outcome
     i = len(CASES) - 1
     assert ge.REASONS[int(info.reason[i])] == "unreachable"
     a = handles.object_qpos[0]
@@ -126,10 +130,11 @@ def test_unreachable_leaves_the_world_untouched(outcome):
     assert float(info.sim_time_s[i]) == 0.0
 
 
+@pytest.mark.slow
 def test_contact_force_at_the_tcp(outcome):
     """The force reading (the trace's fifth entry): ~0 in free space, past the 150 N limit
     when a pad presses on the block, under it on the ball pushed aside."""
-    _, _, _, info, _, _ = outcome
+    _, _, _, info, _, _, _ = outcome
     fz = np.asarray(info.trace[4])
     s = ge.GraspSchedule()
     descent = slice(0, int(round((s.settle_s + s.descend_s) / (2 * 0.004))))
@@ -138,41 +143,33 @@ def test_contact_force_at_the_tcp(outcome):
     assert 1.0 < np.max(fz[BRUSH_CASE, descent]) < s.stop_force_n  # it did touch the ball
 
 
-def attempt_variant(stop, brick_xy, ball_xy=FAR2):
-    """One attempt at the block with the brick and the ball at the given spots, arm model
-    ``stop``."""
-    model, handles = scene.compile_scene([BLOCK, LIGHT, BALL])
-    mx = mjx.put_model(model)
-    d0 = ge.place_arm(mjx.make_data(mx), handles, jnp.asarray(ge.home_configuration()), 0.04)
-    execute = ge.make_grasp_executor(mx, handles, ge.GraspSchedule(stop=stop))
-
-    @jax.jit
-    def attempt(d_init):
-        qpos = d_init.qpos
-        for i, (px, py) in enumerate(((0.0, 0.0), brick_xy, ball_xy)):
-            a = handles.object_qpos[i]
-            qpos = qpos.at[a : a + 3].set(jnp.stack([jnp.float32(px), jnp.float32(py), 0.0005]))
-        d = scene.forward(mx, d_init.replace(qpos=qpos))
-        return execute(d, ge.GraspCommand(0.0, 0.0, jnp.float32(GRASP_Z), 0.0, jnp.float32(WIDTH)), 0)
-
-    return handles, attempt(jax.lax.optimization_barrier(d0))
-
-
-def test_penetration_stop_stops_on_a_brush():
+@pytest.mark.slow
+def test_penetration_stop_stops_on_a_brush(outcome):
     """stop="penetration": the pad coming down on the ball's side presses 2 mm into it and
     stops the descent (the force-limited default pushes the ball aside and succeeds)."""
-    handles, (d, info) = attempt_variant("penetration", FAR, BRUSH)
+    handles, cases, _, _, _, _, run = outcome
+    _, info = run(cases[BRUSH_CASE], ge.GraspSchedule(stop="penetration").arm())
     assert ge.REASONS[int(info.reason)] == "blocked"
     assert int(info.blocked_by) == handles.object_body[2]
 
 
-def test_without_a_stop_the_arm_drives_on():
-    """stop="none" (a plain position-controlled arm): a pad landing on the neighbour is
+@pytest.mark.slow
+def test_without_a_stop_the_arm_drives_on(outcome):
+    """stop="none" (a plain position-controlled arm): a pad landing on the neighbour brick is
     never ``blocked``; the arm presses on, closes and lifts; no NaN."""
-    _, (d, info) = attempt_variant("none", NEIGHBOUR)
+    _, cases, _, _, _, _, run = outcome
+    d, info = run(cases[NEIGHBOUR_CASE], ge.arm_model("none"))
     assert ge.REASONS[int(info.reason)] != "blocked"
     assert int(info.blocked_by) == -1
     assert bool(jnp.all(jnp.isfinite(d.qpos)))
+
+
+def test_arm_models_as_data():
+    for stop in ge.STOP_MODELS:
+        arm = ge.GraspSchedule(stop=stop, stop_force_n=120.0).arm()
+        assert int(arm.stop) == ge.STOP_MODELS.index(stop) and float(arm.force_n) == 120.0
+    with pytest.raises(ValueError, match="stop must be one of"):
+        ge.arm_model("protective")
 
 
 def test_schedule_refuses_an_unknown_arm_model():

@@ -11,6 +11,8 @@ import envs
 from envs import objects
 from idt_jax import planner
 
+pytestmark = pytest.mark.slow  # MJX physics compiles
+
 LARGE_RF = ("spoon", "banana", "dumbbell", "clamp")
 
 

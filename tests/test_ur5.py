@@ -3,6 +3,7 @@
 import jax
 import mujoco
 import numpy as np
+import pytest
 from mujoco import mjx
 
 from envs import ur5
@@ -80,6 +81,7 @@ def test_topdown_ik_round_trip_and_unreachable_flagged():
     assert not bool(inside[1])
 
 
+@pytest.mark.slow
 def test_servos_settle_on_ik_targets_within_2mm_1deg():
     """The generated arm + gripper, driven by its position servos to IK joint targets at
     random top-down poses, settles within 2 mm and 1 degree (MJX physics, gravity on)."""

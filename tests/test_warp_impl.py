@@ -16,6 +16,8 @@ import envs
 from envs import clutter, contacts
 from idt_jax import planner
 
+pytestmark = pytest.mark.slow  # MJX physics compiles
+
 WORLDS = 2
 
 
