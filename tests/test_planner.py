@@ -295,6 +295,7 @@ def test_plan_scene_matches_single_object_planning():
 
 
 
+@pytest.mark.slow  # many planner configs compiled
 def test_downsampled_planning_agrees_with_full_resolution():
     """downsample=2 plans on every 2nd pixel and returns full-resolution pixels: the same
     objects valid, centres within a small pixel, metric widths within 3 mm."""
@@ -341,6 +342,7 @@ def test_for_camera_scales_pixel_quantities():
     assert c.n_div_px == pytest.approx(15.0) and c.window_px == 64
 
 
+@pytest.mark.slow  # many planner configs compiled
 def test_large_objects_are_sampled_sparser_with_the_same_grasp():
     """Objects larger than the 128-sample window are planned on every 2nd (4th) pixel: the
     same grasps as planning them on every pixel of a window twice as wide."""

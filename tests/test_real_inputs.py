@@ -195,6 +195,7 @@ def test_eval_config_refuses_empty_or_negative_counts():
 
 
 @pytest.mark.parametrize("cli, config", [("eval.py", "configs/eval_quick.py"), ("train.py", "configs/fast.py")])
+@pytest.mark.slow
 def test_unknown_config_field_is_one_line_naming_it(cli, config):
     import os
     import subprocess

@@ -42,6 +42,7 @@ def train_one_epoch_then_crash(c):
         training.train(c, log=lambda *a: None, on_epoch_end=crash_after_first)
 
 
+@pytest.mark.slow
 def test_resume_ends_with_the_same_parameters(tmp_path):
     full = training.train(tiny_config(tmp_path / "full"), log=lambda *a: None)
     c = tiny_config(tmp_path / "resumed")
@@ -130,6 +131,7 @@ def test_cli_unknown_key_and_bad_value():
     assert r.returncode != 0 and "batch_size" in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_trains_and_prints_accuracy_last(tmp_path):
     r = run_cli(f"--config.workdir={tmp_path}")
     assert r.returncode == 0, r.stderr[-2000:]
@@ -141,6 +143,7 @@ def test_cli_trains_and_prints_accuracy_last(tmp_path):
     assert any((tmp_path / "checkpoints").iterdir())
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_config_that_changes_the_result(tmp_path):
     train_one_epoch_then_crash(tiny_config(tmp_path / "run"))
     # A kill mid-epoch 2 left a row past the checkpoint (step 6) behind.

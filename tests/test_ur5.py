@@ -9,6 +9,7 @@ from mujoco import mjx
 from envs import ur5
 
 
+@pytest.mark.slow
 def test_model_loads_and_fk_matches_dh():
     model = mujoco.MjModel.from_xml_string(ur5.arm_only_model_xml())
     assert model.nu == 6 and model.njnt == 6
