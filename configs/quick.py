@@ -2,7 +2,7 @@
 
 Uses the ``bins`` head (8-way softmax): on a CPU budget of ~400k samples it reaches >= 0.99
 exhaustive accuracy, where the paper's ``scalar`` head needs the full 60M-sample schedule
-(configs/paper.py, minutes on one GPU) to get there.
+(configs/paper.py, under a minute on one H100) to get there.
 """
 
 from idt_jax import training
