@@ -98,14 +98,29 @@ def make_runner(env: clutter.ClutterEnv, config):
     sharded = jax.shard_map(local, mesh=mesh, in_specs=(P("worlds"), P(), P()), out_specs=P("worlds"), check_vma=False)
     run = jax.jit(sharded)
     key_sharding = NamedSharding(mesh, P("worlds"))
+    compiled = []
+    # Seconds spent compiling (ahead of time, once), on the devices, and gathering results.
+    timings = {"compile_s": 0.0, "device_s": 0.0, "gather_s": 0.0, "calls": 0}
 
     def run_chunk(keys, method_index, object_mask):
         keys = jax.make_array_from_process_local_data(key_sharding, np.asarray(keys)) if jax.process_count() > 1 else (
             jax.device_put(keys, key_sharding)
         )
-        out = run(keys, jnp.int32(method_index), jnp.asarray(object_mask))
-        return jax.tree_util.tree_map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), out)
+        args = (keys, jnp.int32(method_index), jnp.asarray(object_mask))
+        t = time.perf_counter()
+        if not compiled:
+            compiled.append(run.lower(*args).compile())
+            timings["compile_s"] += time.perf_counter() - t
+            t = time.perf_counter()
+        out = jax.block_until_ready(compiled[0](*args))
+        timings["device_s"] += time.perf_counter() - t
+        t = time.perf_counter()
+        out = jax.tree_util.tree_map(lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), out)
+        timings["gather_s"] += time.perf_counter() - t
+        timings["calls"] += 1
+        return out
 
+    run_chunk.timings = timings
     return run_chunk
 
 
@@ -180,7 +195,8 @@ _RUNNERS: dict = {}
 
 
 def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None):
-    """Runs every experiment x method of one setting -> (env, trial rows, scenes/s).
+    """Runs every experiment x method of one setting -> (env, trial rows, scenes/s, timings:
+    seconds compiling, on the devices, gathering results and building trial rows).
 
     ``cache`` (a dict; default: this module's) reuses the env and compiled runner of an
     earlier setting or run that resolves to the same env and runner config, so a process
@@ -203,7 +219,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     n_dev = jax.device_count()
     chunk = max(1, int(config.worlds_per_device)) * n_dev
     chunk = min(chunk, -(-int(config.scenes) // n_dev) * n_dev)  # no more padding than needed
-    rows, t0, scenes_done = [], time.perf_counter(), 0
+    rows, t0, scenes_done, host_s = [], time.perf_counter(), 0, 0.0
     for e, exp in enumerate(config.experiments):
         mask = env.object_mask(exp)
         for m, method in enumerate(config.methods):
@@ -211,14 +227,17 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
                 count = min(chunk, int(config.scenes) - start)
                 keys = scene_keys(config.seed, e, start, chunk)  # padded to the compiled size
                 episode = run_chunk(keys, m, mask)
+                t_host = time.perf_counter()
                 episode = jax.tree_util.tree_map(lambda x: x[:count], episode)
                 rows += trial_rows(
                     episode, env, experiment=exp, method=method, first_scene=start, seed=config.seed, setting_index=setting_index
                 )
+                host_s += time.perf_counter() - t_host
                 scenes_done += count
                 if progress is not None:
                     progress.update(count)
-    return env, rows, scenes_done / (time.perf_counter() - t0)
+    timings = dict(run_chunk.timings, rows_s=host_s)  # cumulative over the settings sharing this runner
+    return env, rows, scenes_done / (time.perf_counter() - t0), timings
 
 
 def validate_config(config):
@@ -249,10 +268,11 @@ def run(config, progress_bar=True) -> dict:
     all_rows, summaries = [], []
     with tqdm(total=total, unit="scene", disable=not (progress_bar and is_main), desc="eval") as bar:
         for i, setting in enumerate(settings):
-            env, rows, rate = evaluate_setting(config, setting, i, bar)
+            env, rows, rate, timings = evaluate_setting(config, setting, i, bar)
             summary = report.summarize(rows, config.protocol, env.object_names)
             summary["setting"] = dict(setting or {})
             summary["scenes_per_s"] = rate
+            summary["timings"] = timings
             summaries.append(summary)
             all_rows += rows
     wall = time.perf_counter() - t0
@@ -283,9 +303,11 @@ def _write_outputs(config, env, result, summaries, rows):
         md.append(report.markdown(s, title))
     if len(summaries) > 1:
         md.append(report.sweep_markdown(summaries))
+    t = summaries[-1]["timings"]
     md.append(
         f"{result['trials']} trials in {result['wall_s']:.1f} s ({result['trials_per_s']:.1f} trials/s, compilation "
-        f"included) on {result['devices']} x {result['device_kind']}."
+        f"included) on {result['devices']} x {result['device_kind']}: compiling {t['compile_s']:.1f} s, on the devices "
+        f"{t['device_s']:.1f} s, gathering {t['gather_s']:.1f} s, trial rows {t['rows_s']:.1f} s."
     )
     with open(os.path.join(w, "summary.md"), "w") as f:
         f.write("\n".join(md) + "\n")

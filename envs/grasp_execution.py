@@ -313,19 +313,22 @@ def make_grasp_executor(
 
     def _gripper_pressing(d, depth):
         """-> (any gripper geom pressed deeper than ``depth``, body id of the deepest
-        such contact's other geom)."""
+        such contact's other geom). ``depth`` may be traced: it goes to the contact
+        reductions as a per-world argument (a traced closure would not survive MJX-Warp's
+        pooled contacts)."""
 
-        def pressing_dist(g1, g2, dist):
+        def pressing_dist(g1, g2, dist, depth):
             is_gripper = jnp.any(g1 == gripper_geoms) | jnp.any(g2 == gripper_geoms)
             return jnp.where(is_gripper & (dist < -depth), dist, jnp.inf)
 
-        def other_body_at(g1, g2, dist, deepest):
+        def other_body_at(g1, g2, dist, deepest, depth):
             other = jnp.where(jnp.any(g1 == gripper_geoms), g2, g1)
-            return jnp.where(pressing_dist(g1, g2, dist) == deepest, geom_body[other], -1)
+            return jnp.where(pressing_dist(g1, g2, dist, depth) == deepest, geom_body[other], -1)
 
-        deepest = contacts.reduce_contacts(d, pressing_dist, "min")
+        depth = jnp.asarray(depth, jnp.float32)
+        deepest = contacts.reduce_contacts(d, pressing_dist, "min", depth)
         pressing = deepest < jnp.inf
-        return pressing, contacts.reduce_contacts(d, other_body_at, "max", deepest)
+        return pressing, contacts.reduce_contacts(d, other_body_at, "max", deepest, depth)
 
     def held(d, body):
         return _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)

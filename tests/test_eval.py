@@ -120,6 +120,11 @@ def test_paper_protocol_summary_and_trials(paper_run):
     assert all(isinstance(r["pads_free"], bool) for r in commanded)
     assert e["pads_checked"] == len(commanded)
     assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
+    # Where the wall time went: one compilation, then device calls, gathers and trial rows.
+    t = summary["timings"]
+    assert t["calls"] == 2 and t["compile_s"] > 0 and t["device_s"] > 0 and t["rows_s"] >= 0
+    assert t["compile_s"] + t["device_s"] + t["gather_s"] + t["rows_s"] <= summary["wall_s"]
+    assert "compiling" in md
 
 
 @pytest.mark.slow
