@@ -24,6 +24,11 @@ def main(argv):
         f"trained {result['samples']:,} samples in {result['wall_s']:.1f} s; "
         f"held-out accuracy {result['heldout_accuracy']:.4f}; model in {config.workdir}/model.msgpack"
     )
+    t = result["timings"]
+    print(
+        f"wall time: first chunk (compiles) {t['first_chunk_s']:.1f} s, training {t['train_s']:.1f} s, "
+        f"evaluation {t['evaluation_s']:.1f} s, checkpoints {t['checkpoint_s']:.1f} s"
+    )
     print(f"exhaustive_accuracy={result['exhaustive_accuracy']:.6f}")
 
 

@@ -312,6 +312,9 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
     metrics_file = open(workdir / "metrics.jsonl", "a")
     t_start = time.perf_counter()
     summary = {}
+    # Where the wall time goes: the first chunk (it compiles), the other chunks, the
+    # per-epoch evaluation, the checkpoints; seconds.
+    timings = dict(first_chunk_s=0.0, train_s=0.0, evaluation_s=0.0, checkpoint_s=0.0)
 
     def write(row):
         metrics_file.write(json.dumps(row) + "\n")
@@ -332,6 +335,7 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
                 state, m = chunk(state, data_key)
                 loss = np.asarray(m["loss"])  # the host sync of this chunk
                 dt = time.perf_counter() - t0
+                timings["train_s" if timings["first_chunk_s"] else "first_chunk_s"] += dt
                 step = int(state.step)
                 if not np.all(np.isfinite(loss)):
                     bad = step - c.log_every + int(np.argmin(np.isfinite(loss)))
@@ -350,15 +354,19 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
                 write(row)
                 bar.update(c.log_every)
                 bar.set_postfix(epoch=epoch + 1, loss=f"{row['loss']:.4f}", acc=f"{row['train_accuracy']:.3f}")
+            t0 = time.perf_counter()
             held = float(heldout_accuracy(state.model, eval_key, c.heldout_samples, gen_cfg))
             row = dict(epoch=epoch + 1, step=int(state.step), heldout_accuracy=held)
             if c.exhaustive_every_epoch or epoch == c.epochs - 1:
                 row["exhaustive_accuracy"] = gpem.exhaustive_accuracy(state.model, layout, config=gen_cfg)
+            timings["evaluation_s"] += time.perf_counter() - t0
             row["wall_s"] = time.perf_counter() - t_start
             write(row)
             summary.update(row)
             if c.checkpoint:
+                t0 = time.perf_counter()
                 _save(workdir, epoch, state)
+                timings["checkpoint_s"] += time.perf_counter() - t0
             if on_epoch_end is not None:
                 on_epoch_end(epoch, state)
         bar.close()
@@ -370,6 +378,7 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
         summary["heldout_accuracy"] = float(heldout_accuracy(state.model, eval_key, c.heldout_samples, gen_cfg))
     summary["samples"] = int(state.step) * c.batch_size
     summary["wall_s"] = time.perf_counter() - t_start
+    summary["timings"] = timings
     gpem.save_model(
         workdir / "model",
         state.model,
@@ -380,6 +389,8 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
             "samples": summary["samples"],
             "device": str(jax.devices()[0].device_kind),
             "jax_version": jax.__version__,
+            "wall_s": summary["wall_s"],
+            "timings": timings,
         },
     )
     summary["model"] = state.model

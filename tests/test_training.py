@@ -165,3 +165,15 @@ def test_resume_refuses_a_config_that_changes_the_result(tmp_path):
     training.train(c, log=lambda *a: None)
     longer = tiny_config(tmp_path / "const", lr_schedule="constant", epochs=4, resume=True)
     assert training.train(longer, log=lambda *a: None)["samples"] == 4 * 6 * 16
+
+
+def test_training_reports_where_its_time_went(tmp_path):
+    """The wall time split: the first chunk (compiles), the other chunks, the per-epoch
+    evaluation, the checkpoints; in the summary and in model.json."""
+    result = training.train(tiny_config(tmp_path), log=lambda *a: None)
+    t = result["timings"]
+    assert set(t) == {"first_chunk_s", "train_s", "evaluation_s", "checkpoint_s"}
+    assert t["first_chunk_s"] > 0 and t["train_s"] > 0 and t["evaluation_s"] > 0 and t["checkpoint_s"] > 0
+    assert sum(t.values()) <= result["wall_s"]
+    meta = json.loads((tmp_path / "model.json").read_text())
+    assert meta["timings"] == pytest.approx(t) and meta["wall_s"] == pytest.approx(result["wall_s"])
