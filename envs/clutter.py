@@ -503,6 +503,7 @@ def make(**overrides) -> ClutterEnv:
     """A :class:`ClutterEnv` from :func:`default_config` updated with ``overrides`` (nested
     groups such as ``physics={"impratio": 5}`` update only the fields they name). The config
     is locked first, so ConfigDict's own update refuses a field it does not have."""
+    defaults = default_config()
     c = default_config()
     c.lock()
     try:
@@ -514,6 +515,6 @@ def make(**overrides) -> ClutterEnv:
         known = sorted(c[group].keys() if group else c.keys())
         raise ValueError(f"unknown ur5_clutter {group + ' ' if group else ''}option {key!r}; known: {known}") from None
     for k, v in c.items():  # a list from a command line where the default is a tuple
-        if isinstance(v, list) and isinstance(default_config()[k], tuple):
+        if isinstance(v, list) and isinstance(defaults[k], tuple):
             c[k] = tuple(v)
     return ClutterEnv(c)

@@ -252,6 +252,19 @@ def _site_yaw(d, site):
     return jnp.arctan2(R[1, 0], R[0, 0])
 
 
+def _deepest_contact(d, dist_if_selected, other_geom, geom_body, *world_args):
+    """The deepest of the contacts that ``dist_if_selected(g1, g2, dist, *world_args)``
+    selects (it returns the contact's dist, +inf for the others) -> (its dist, +inf when
+    none; the body id of its other geom ``other_geom(g1, g2)``, meaningful only when one
+    is selected). ``world_args`` reach the reductions as per-world arguments."""
+    deepest = contacts.reduce_contacts(d, dist_if_selected, "min", *world_args)
+
+    def body_at(g1, g2, dist, deepest, *args):
+        return jnp.where(dist_if_selected(g1, g2, dist, *args) == deepest, geom_body[other_geom(g1, g2)], -1)
+
+    return deepest, contacts.reduce_contacts(d, body_at, "max", deepest, *world_args)
+
+
 def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule()):
     """-> ``pads_free(d, command, model=None) -> (bool, int32)``: whether both finger pads,
     placed at the commanded grasp pose (TCP at ``command``'s x, y, z and yaw, fingers at its
@@ -269,9 +282,8 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
         pad_second = jnp.any(g2 == pads) & ~jnp.any(g1 == gripper_geoms)
         return jnp.where((pad_first | pad_second) & (dist < 0), dist, jnp.inf)
 
-    def other_body_at(g1, g2, dist, deepest):
-        other = jnp.where(jnp.any(g1 == pads), g2, g1)
-        return jnp.where(overlap_dist(g1, g2, dist) == deepest, geom_body[other], -1)
+    def not_the_pad(g1, g2):
+        return jnp.where(jnp.any(g1 == pads), g2, g1)
 
     @full_precision
     def pads_free(d: mjx.Data, command: GraspCommand, model=None):
@@ -280,9 +292,9 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
         q, _ = topdown_ik(command.x, command.y, command.z, command.yaw, q_pre)
         half_open = jnp.clip(command.width / 2, 0.0, gripper.STROKE_M / 2)
         at_grasp = scene.forward(m, place_arm(d, handles, q, half_open))
-        deepest = contacts.reduce_contacts(at_grasp, overlap_dist, "min")
+        deepest, body = _deepest_contact(at_grasp, overlap_dist, not_the_pad, geom_body)
         free = deepest == jnp.inf
-        return free, jnp.where(free, -1, contacts.reduce_contacts(at_grasp, other_body_at, "max", deepest)).astype(jnp.int32)
+        return free, jnp.where(free, -1, body).astype(jnp.int32)
 
     return pads_free
 
@@ -321,14 +333,11 @@ def make_grasp_executor(
             is_gripper = jnp.any(g1 == gripper_geoms) | jnp.any(g2 == gripper_geoms)
             return jnp.where(is_gripper & (dist < -depth), dist, jnp.inf)
 
-        def other_body_at(g1, g2, dist, deepest, depth):
-            other = jnp.where(jnp.any(g1 == gripper_geoms), g2, g1)
-            return jnp.where(pressing_dist(g1, g2, dist, depth) == deepest, geom_body[other], -1)
+        def not_the_gripper(g1, g2):
+            return jnp.where(jnp.any(g1 == gripper_geoms), g2, g1)
 
-        depth = jnp.asarray(depth, jnp.float32)
-        deepest = contacts.reduce_contacts(d, pressing_dist, "min", depth)
-        pressing = deepest < jnp.inf
-        return pressing, contacts.reduce_contacts(d, other_body_at, "max", deepest, depth)
+        deepest, body = _deepest_contact(d, pressing_dist, not_the_gripper, geom_body, jnp.asarray(depth, jnp.float32))
+        return deepest < jnp.inf, body
 
     def held(d, body):
         return _touching(d, geom_body, pad_l, body) & _touching(d, geom_body, pad_r, body)

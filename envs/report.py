@@ -13,7 +13,7 @@ suggest.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 
 import numpy as np
 
@@ -148,15 +148,9 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             entry["macro_success_rate"] = (
                 float(np.mean([e["success_rate"] for e in per_object.values()])) if per_object else 0.0
             )
-            reasons: dict = {}
-            for r in good:
-                reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
-            entry["reasons"] = dict(sorted(reasons.items()))
+            entry["reasons"] = dict(sorted(Counter(r["reason"] for r in good).items()))
             blocked = [r for r in good if r["reason"] == "blocked"]
-            blocked_by: dict = {}
-            for r in blocked:
-                blocked_by[r["blocked_by"]] = blocked_by.get(r["blocked_by"], 0) + 1
-            entry["blocked_by"] = dict(sorted(blocked_by.items()))
+            entry["blocked_by"] = dict(sorted(Counter(r["blocked_by"] for r in blocked).items()))
             entry.update(_pads_free(good))
             if entry["pads_checked"]:
                 # Was the obstacle under a pad before the descent (planner or perception) or did
@@ -166,11 +160,8 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
                     "obstacle_arrived": sum(r.get("pads_free") is True for r in blocked),
                 }
                 entry["failures_pads_not_free"] = sum((not r["success"]) and r.get("pads_free") is False for r in good)
-                hit: dict = {}
-                for r in good:
-                    if r.get("pads_free") is False:
-                        hit[r.get("pads_hit") or "?"] = hit.get(r.get("pads_hit") or "?", 0) + 1
-                entry["pads_hit"] = dict(sorted(hit.items(), key=lambda kv: -kv[1]))
+                hit = Counter(r.get("pads_hit") or "?" for r in good if r.get("pads_free") is False)
+                entry["pads_hit"] = dict(hit.most_common())
             entry["physics_errors"] = sum(r["reason"] == "physics_error" for r in rs if r["placement_ok"])
             entry["not_visible"] = sum(r["reason"] == "not_visible" for r in rs if r["placement_ok"])
             all_scenes = {r["scene"]: r for r in rs}

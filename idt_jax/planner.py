@@ -452,6 +452,7 @@ def _window(depth, labels, label, stats: LabelStats, background, config: Planner
         margin_px=margin_px,
         object_depth=d_obj_mean,
         background=background,
+        cut_off=(n > 0) & ((umin < cols[0]) | (umax > cols[-1]) | (vmin < rows[0]) | (vmax > rows[-1])),
         geometry=window_geometry(us, vs, m_w, pixel),
     )
 
@@ -468,16 +469,10 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     """Every method's finishing step: the opening from the chord along the closing line
     (turning to a free direction of the tile when the object is wider than the stroke), the
     grasp point moved to the chord's middle, the finger-tip depth, and the reason code."""
-    h, w = stats.per_row.shape[0], stats.per_col.shape[0]
     k = config.intrinsics
     per_col, per_row = stats.per_col, stats.per_row
     n, n_depth = jnp.sum(per_row), stats.with_depth
     touches_border = (per_row[0] > 0) | (per_row[-1] > 0) | (per_col[0] > 0) | (per_col[-1] > 0)
-    umin, umax = masked_min_max(jnp.arange(w, dtype=jnp.float32), per_col > 0)
-    vmin, vmax = masked_min_max(jnp.arange(h, dtype=jnp.float32), per_row > 0)
-    larger_than_window = (n > 0) & (
-        (umin < win.us[0, 0]) | (umax > win.us[0, -1]) | (vmin < win.vs[0, 0]) | (vmax > win.vs[-1, 0])
-    )
     d_w, m_w, us, vs, pixel, background = win.depth, win.mask, win.us, win.vs, win.pixel, win.background
     ok_w = tiles_lib.valid_depth(d_w)
     center, angle = p.center, p.angle
@@ -522,7 +517,7 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
             n < config.min_mask_px,
             n_depth == 0,
             touches_border,
-            larger_than_window,
+            win.cut_off,
             ~jnp.any(fits),
             no_free,
             no_window_depth,

@@ -41,6 +41,7 @@ class Window:
       margin_px: () the context margin around the object area, image pixels.
       object_depth: () mean depth of the object on the whole image, metres.
       background: () table depth, metres.
+      cut_off: () bool, the object reaches past the window's samples (``larger_than_window``).
       geometry: the mask's :class:`~idt_jax.mask_geometry.MaskGeometry` in this window.
     """
 
@@ -53,6 +54,7 @@ class Window:
     margin_px: jax.Array
     object_depth: jax.Array
     background: jax.Array
+    cut_off: jax.Array
     geometry: MaskGeometry
 
 
@@ -180,7 +182,6 @@ def propose_idt(win: Window, model, config) -> Proposal:
 
 
 PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca}
-LAYOUTS = {"idt": tiles_lib.IAF17, "maf": tiles_lib.MAF9}
 
 
 def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
