@@ -6,6 +6,13 @@ Prints, per experiment and method: failure reasons (% of counted attempts), what
 descents pressed into, physics errors per object; for each object asked for: its reasons
 and success per planner branch, and the mean commanded TCP height; and where
 ``unreachable`` attempts were commanded (x, y, z ranges).
+
+Last, per experiment, *what the depth tile saw*: for every object, how often a method's pads
+overlapped it before the descent (the ground-truth pad check), beside its height. PCA plans
+from the mask alone, so its count measures how often an object stands in the way of a blind
+grasp; a method's count divided by PCA's says how much of that obstacle its depth input
+avoided (1.0: none; 0.0: all). Objects lower than the training generator's shallowest
+obstacle (50 mm) are marked.
 """
 
 from __future__ import annotations
@@ -26,6 +33,26 @@ from envs import objects  # noqa: E402
 
 def pct(counter, total):
     return ", ".join(f"{k} {100 * v / max(total, 1):.1f}" for k, v in counter.most_common())
+
+
+GENERATOR_MIN_OBSTACLE_MM = 50.0  # datagen.GeneratorConfig.obstacle_gap_m[0]
+
+
+def obstacle_table(rows, exp):
+    """Markdown lines: per obstacle object, pads-on-it counts per method and the ratio to pca."""
+    counted = [r for r in rows if r["counted"] and r["experiment"] == exp and r.get("pads_free") is False]
+    methods = sorted({r["method"] for r in counted})
+    hits = collections.Counter((r["method"], r.get("pads_hit")) for r in counted)
+    names = sorted({o for _, o in hits if o in objects.OBJECTS}, key=lambda o: objects.OBJECTS[o].height_m)
+    others = [m for m in methods if m != "pca"]
+    lines = [f"| obstacle (height mm) | {' | '.join(methods)} | {' | '.join(m + '/pca' for m in others)} |",
+             "|---|" + "---|" * (len(methods) + len(others))]
+    for o in names:
+        h = 1000 * objects.OBJECTS[o].height_m
+        mark = " *" if h < GENERATOR_MIN_OBSTACLE_MM else ""
+        ratios = [f"{hits[m, o] / hits['pca', o]:.2f}" if hits["pca", o] else "-" for m in others]
+        lines.append(f"| {o} ({h:.0f}){mark} | {' | '.join(str(hits[m, o]) for m in methods)} | {' | '.join(ratios)} |")
+    return lines
 
 
 def main():
@@ -78,6 +105,11 @@ def main():
             widths = np.mean([r["grasp"]["width"] for r in ro])
             print(f"   {obj}: {100 * np.mean([r['success'] for r in ro]):.0f}% of {len(ro)}; {branches}; mean width {1000 * widths:.0f} mm, "
                   f"mean tcp z {1000 * z:.0f} mm; reasons: {pct(collections.Counter(r['reason'] for r in ro), len(ro))}")
+    if any(r.get("pads_free") is not None for r in rows) and any(r["method"] == "pca" for r in rows):
+        for exp in sorted({r["experiment"] for r in rows}):
+            print(f"\n== {exp}: pads on an object before the descent (* lower than the generator's "
+                  f"{GENERATOR_MIN_OBSTACLE_MM:.0f} mm obstacles)")
+            print("\n".join(obstacle_table(rows, exp)))
 
 
 if __name__ == "__main__":
