@@ -255,14 +255,18 @@ def _site_yaw(d, site):
 def _deepest_contact(d, dist_if_selected, other_geom, geom_body, *world_args):
     """The deepest of the contacts that ``dist_if_selected(g1, g2, dist, *world_args)``
     selects (it returns the contact's dist, +inf for the others) -> (its dist, +inf when
-    none; the body id of its other geom ``other_geom(g1, g2)``, meaningful only when one
-    is selected). ``world_args`` reach the reductions as per-world arguments."""
+    none; the body id of its other geom ``other_geom(g1, g2)``, -1 when none is selected).
+    ``world_args`` reach the reductions as per-world arguments."""
     deepest = contacts.reduce_contacts(d, dist_if_selected, "min", *world_args)
+    selected = deepest < jnp.inf
 
     def body_at(g1, g2, dist, deepest, *args):
         return jnp.where(dist_if_selected(g1, g2, dist, *args) == deepest, geom_body[other_geom(g1, g2)], -1)
 
-    return deepest, contacts.reduce_contacts(d, body_at, "max", deepest, *world_args)
+    # Without the guard every unselected contact matches deepest == +inf and an arbitrary
+    # body would be named (e.g. a force stop caused by a robot link, no gripper contact).
+    body = contacts.reduce_contacts(d, body_at, "max", deepest, *world_args)
+    return deepest, jnp.where(selected, body, -1)
 
 
 def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule()):
