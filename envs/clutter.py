@@ -418,11 +418,13 @@ class ClutterEnv:
         return free, jnp.where(free, -1, hit).astype(jnp.int32)
 
     @full_precision
-    def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None):
+    def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None, arm: ge.ArmModel | None = None):
         """Executes ``grasp``; target = the object under the grasp centre unless given.
 
         -> (new state, StepInfo). A success parks the target; the arm returns home and the
-        scene settles for ``after_attempt_settle_s``.
+        scene settles for ``after_attempt_settle_s``. ``arm``: the arm model
+        (:class:`grasp_execution.ArmModel`), default this env's ``schedule.arm()``; passed
+        as an argument of a jitted function it switches the arm without recompiling.
         """
         if target_slot is None:
             target_slot = self.slot_at_pixel(state, grasp.u, grasp.v)
@@ -433,7 +435,7 @@ class ClutterEnv:
         command = self.grasp_command(grasp)
         model = self.world_model(state.slot_object)
         pads_free, pads_hit = self.pads_free(state, command, model)
-        d_after, info = self._execute(state.data, command, target, model=model)
+        d_after, info = self._execute(state.data, command, target, model=model, arm=arm)
         attempted = grasp.valid
         # Data.where, not a tree_map: under MJX-Warp the contact pool is shared by all worlds.
         d = state.data.where(attempted, d_after)

@@ -67,9 +67,19 @@ def _union_object_set(experiments):
     return [o for o in objects.OBJECTS if o in names]  # canonical (Table 3) order
 
 
+def _merged(base: dict, update: dict) -> dict:
+    """``base`` updated by ``update``, groups (dicts) merged key by key: a setting
+    ``{"schedule": {"stop": "none"}}`` keeps the config's other schedule fields."""
+    out = dict(base)
+    for k, v in update.items():
+        v = v.to_dict() if hasattr(v, "to_dict") else v
+        out[k] = _merged(dict(out[k]), v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def make_env(config, setting=None) -> clutter.ClutterEnv:
     overrides = dict(config.env.to_dict()) if hasattr(config.env, "to_dict") else dict(config.env)
-    overrides.update(setting or {})
+    overrides = _merged(overrides, dict(setting or {}))
     overrides["object_set"] = _union_object_set(config.experiments)
     if overrides.get("physics_impl") == "warp" and not overrides.get("warp_worlds"):
         # Warp's contact pool is sized for the worlds one vmap holds (see make_runner).
@@ -78,7 +88,9 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
 
 
 def make_runner(env: clutter.ClutterEnv, config):
-    """-> run_chunk(keys (B, 2) uint32, method_index, object_mask) -> Episode with leading B.
+    """-> run_chunk(keys (B, 2) uint32, method_index, object_mask, arm) -> Episode with
+    leading B. ``arm``: a :class:`grasp_execution.ArmModel` (data, not part of the compiled
+    program: one compilation serves every arm model).
 
     B must be a multiple of the local device count."""
     for m in config.policy_modules:
@@ -89,24 +101,24 @@ def make_runner(env: clutter.ClutterEnv, config):
     mesh = Mesh(np.asarray(jax.devices()), ("worlds",))
     vmap_worlds = int(config.vmap_worlds)
 
-    def local(keys, method_index, object_mask):
-        one = lambda k: episode(env, policies, method_index, k, object_mask)
+    def local(keys, method_index, object_mask, arm):
+        one = lambda k: episode(env, policies, method_index, k, object_mask, arm)
         if vmap_worlds == 1:
             return jax.lax.map(one, keys)
         return jax.lax.map(one, keys, batch_size=vmap_worlds or keys.shape[0])
 
-    sharded = jax.shard_map(local, mesh=mesh, in_specs=(P("worlds"), P(), P()), out_specs=P("worlds"), check_vma=False)
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(P("worlds"), P(), P(), P()), out_specs=P("worlds"), check_vma=False)
     run = jax.jit(sharded)
     key_sharding = NamedSharding(mesh, P("worlds"))
     compiled = []
     # Seconds spent compiling (ahead of time, once), on the devices, and gathering results.
     timings = {"compile_s": 0.0, "device_s": 0.0, "gather_s": 0.0, "calls": 0}
 
-    def run_chunk(keys, method_index, object_mask):
+    def run_chunk(keys, method_index, object_mask, arm):
         keys = jax.make_array_from_process_local_data(key_sharding, np.asarray(keys)) if jax.process_count() > 1 else (
             jax.device_put(keys, key_sharding)
         )
-        args = (keys, jnp.int32(method_index), jnp.asarray(object_mask))
+        args = (keys, jnp.int32(method_index), jnp.asarray(object_mask), arm)
         t = time.perf_counter()
         if not compiled:
             compiled.append(run.lower(*args).compile())
@@ -192,6 +204,15 @@ def _commanded(reason, counted) -> bool:
 
 
 _RUNNERS: dict = {}
+ARM_FIELDS = ("stop", "stop_force_n", "stop_penetration_m")  # GraspSchedule's arm model
+
+
+def _without_arm(env_config) -> str:
+    """The env config as JSON with the arm model's fields left out (they are runtime data)."""
+    c = json.loads(env_config.to_json())
+    for name in ARM_FIELDS:
+        c["schedule"].pop(name, None)
+    return json.dumps(c, sort_keys=True)
 
 
 def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None):
@@ -200,11 +221,14 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
 
     ``cache`` (a dict; default: this module's) reuses the env and compiled runner of an
     earlier setting or run that resolves to the same env and runner config, so a process
-    compiles each distinct setting once."""
+    compiles each distinct setting once. The arm model (``schedule.stop`` and its limits)
+    is an argument of the compiled runner, not part of it: settings that differ only there
+    (``configs/eval_paper_arms.py``) share one compilation."""
     cache = _RUNNERS if cache is None else cache
     env = make_env(config, setting)
+    arm = env.schedule.arm()
     signature = (
-        env.config.to_json(),
+        _without_arm(env.config),
         tuple(config.methods),
         tuple(config.policy_modules),
         config.protocol,
@@ -212,7 +236,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         jax.device_count(),
     )
     if signature in cache:
-        env, run_chunk = cache[signature]
+        _, run_chunk = cache[signature]
     else:
         run_chunk = make_runner(env, config)
         cache[signature] = (env, run_chunk)
@@ -226,7 +250,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
             for start in range(0, int(config.scenes), chunk):
                 count = min(chunk, int(config.scenes) - start)
                 keys = scene_keys(config.seed, e, start, chunk)  # padded to the compiled size
-                episode = run_chunk(keys, m, mask)
+                episode = run_chunk(keys, m, mask, arm)
                 t_host = time.perf_counter()
                 episode = jax.tree_util.tree_map(lambda x: x[:count], episode)
                 rows += trial_rows(

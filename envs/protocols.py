@@ -119,8 +119,9 @@ def reset_key(protocol: str, key):
     return _episode_keys(protocol, key)[0]
 
 
-def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None) -> Episode:
-    """One scene of the ``paper`` protocol; ``num_objects`` attempts."""
+def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None) -> Episode:
+    """One scene of the ``paper`` protocol; ``num_objects`` attempts. ``arm``: as in
+    :meth:`ClutterEnv.execute_grasp`."""
     n = int(env.config.num_objects)
     k_reset, k_order, k_steps = _episode_keys("paper", key)
     state = env.reset(k_reset, object_mask)
@@ -134,7 +135,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         visible = jnp.any(seg == target)
         attempted = present & visible
         grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
-        new_state, info = env.execute_grasp(state, grasp, target_slot=target)
+        new_state, info = env.execute_grasp(state, grasp, target_slot=target, arm=arm)
         record = _record(attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
         return _keep(attempted, new_state, state), record
 
@@ -142,8 +143,9 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
 
 
-def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None) -> Episode:
-    """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries."""
+def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None) -> Episode:
+    """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries.
+    ``arm``: as in :meth:`ClutterEnv.execute_grasp`."""
     n = int(env.config.num_objects)
     max_attempts = 2 * n + 1
     k_reset, k_steps = _episode_keys("clear", key)
@@ -155,7 +157,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         depth, seg = env.observe(state, k_obs)
         grasp = _choose(policies, method_index, depth, seg, k_policy)
         attempted = ~done & grasp.valid
-        new_state, info = env.execute_grasp(state, grasp)
+        new_state, info = env.execute_grasp(state, grasp, arm=arm)
         record = _record(attempted, info.target_slot, info.target_object, info, grasp)
         counted = record.counted
         state = _keep(counted, new_state, state)

@@ -302,6 +302,14 @@ def success_plot(summary: dict, path: str):
     plt.close(fig)
 
 
+def _flat(setting: dict, prefix: str = "") -> dict:
+    """{"schedule": {"stop": "none"}} -> {"schedule.stop": "none"}."""
+    out = {}
+    for k, v in setting.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
 def sweep_markdown(summaries: list[dict]) -> str:
     """One row per sweep setting: the total success per experiment and method."""
     cols = []
@@ -315,7 +323,7 @@ def sweep_markdown(summaries: list[dict]) -> str:
         "|---|" + "---|" * len(cols),
     ]
     for s in summaries:
-        setting = ", ".join(f"{k}={v}" for k, v in s["setting"].items()) or "default"
+        setting = ", ".join(f"{k}={v}" for k, v in _flat(s["setting"]).items()) or "default"
         cells = []
         for e, m in cols:
             entry = s["experiments"].get(e, {}).get(m)

@@ -38,9 +38,9 @@ def pct(counter, total):
 GENERATOR_MIN_OBSTACLE_MM = 50.0  # datagen.GeneratorConfig.obstacle_gap_m[0]
 
 
-def obstacle_table(rows, exp):
+def obstacle_table(rows, exp, setting=0):
     """Markdown lines: per obstacle object, pads-on-it counts per method and the ratio to pca."""
-    counted = [r for r in rows if r["counted"] and r["experiment"] == exp and r.get("pads_free") is False]
+    counted = [r for r in rows if r["counted"] and r["experiment"] == exp and r["setting"] == setting and r.get("pads_free") is False]
     methods = sorted({r["method"] for r in counted})
     hits = collections.Counter((r["method"], r.get("pads_hit")) for r in counted)
     names = sorted({o for _, o in hits if o in objects.OBJECTS}, key=lambda o: objects.OBJECTS[o].height_m)
@@ -106,10 +106,10 @@ def main():
             print(f"   {obj}: {100 * np.mean([r['success'] for r in ro]):.0f}% of {len(ro)}; {branches}; mean width {1000 * widths:.0f} mm, "
                   f"mean tcp z {1000 * z:.0f} mm; reasons: {pct(collections.Counter(r['reason'] for r in ro), len(ro))}")
     if any(r.get("pads_free") is not None for r in rows) and any(r["method"] == "pca" for r in rows):
-        for exp in sorted({r["experiment"] for r in rows}):
-            print(f"\n== {exp}: pads on an object before the descent (* lower than the generator's "
+        for setting, exp in sorted({(r["setting"], r["experiment"]) for r in rows}):
+            print(f"\n== setting {setting} {exp}: pads on an object before the descent (* lower than the generator's "
                   f"{GENERATOR_MIN_OBSTACLE_MM:.0f} mm obstacles)")
-            print("\n".join(obstacle_table(rows, exp)))
+            print("\n".join(obstacle_table(rows, exp, setting)))
 
 
 if __name__ == "__main__":

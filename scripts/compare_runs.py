@@ -4,7 +4,7 @@
 
 Each argument is a workdir holding ``summary.json`` (``eval.py``'s output) and, where kept,
 ``trials.jsonl[.gz]`` (then the statistics are recomputed from the trials), optionally
-``=label``. Prints one Markdown table per experiment: success % per object and method
+``=label``; a sweep gives one column group per setting (``label[i]``, in the sweep's order). Prints one Markdown table per experiment: success % per object and method
 (methods in the first run's order), the totals, macro rates and paired differences.
 """
 
@@ -20,20 +20,26 @@ from envs import objects, report  # noqa: E402
 
 
 def load(arg):
-    """-> (label, summary). Where the run kept its trials, the summary is recomputed from
-    them with today's statistics (macro rates, scene-clustered and paired intervals)."""
+    """-> [(label, summary)], one per setting of a sweep (``label[i]``), else one. Where the
+    run kept its trials, the summaries are recomputed from them with today's statistics
+    (macro rates, scene-clustered and paired intervals)."""
     path, _, label = arg.partition("=")
     label = label or os.path.basename(os.path.normpath(path))
+    with open(os.path.join(path, "summary.json")) as f:
+        summary = json.load(f)
+    protocol = summary.get("protocol", "paper")
     for name, opener in (("trials.jsonl", open), ("trials.jsonl.gz", gzip.open)):
         trials = os.path.join(path, name)
         if os.path.exists(trials):
             with opener(trials, "rt") as f:
                 rows = [json.loads(line) for line in f]
-            with open(os.path.join(path, "summary.json")) as f:
-                protocol = json.load(f).get("protocol", "paper")
-            return label, report.summarize(rows, protocol, tuple(objects.OBJECTS))
-    with open(os.path.join(path, "summary.json")) as f:
-        return label, json.load(f)
+            settings = sorted({r.get("setting", 0) for r in rows})
+            names = lambda i: label if len(settings) == 1 else f"{label}[{i}]"
+            return [(names(i), report.summarize([r for r in rows if r.get("setting", 0) == i], protocol, tuple(objects.OBJECTS)))
+                    for i in settings]
+    if "settings" in summary:
+        return [(f"{label}[{i}]", s) for i, s in enumerate(summary["settings"])]
+    return [(label, summary)]
 
 
 def table(runs, exp):
@@ -73,7 +79,7 @@ def table(runs, exp):
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", help="workdir[=label] holding summary.json")
-    runs = [load(a) for a in p.parse_args().runs]
+    runs = [run for a in p.parse_args().runs for run in load(a)]
     exps = list(runs[0][1]["experiments"])
     print("\n".join(table(runs, e) for e in exps))
 

@@ -129,22 +129,26 @@ def test_paper_protocol_summary_and_trials(paper_run):
 
 @pytest.mark.slow
 def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_run, tmp_path):
-    """A sweep of two settings that both resolve to the run above's env (its compiled runner
-    is reused): the first setting is the same config again, so its trials are the run's,
-    row for row (one scene: scene 0's key is the same at any scene count)."""
+    """A sweep of two settings: the same config again and another arm model (the arm is
+    data, so both reuse the run above's compiled runner: no new compilation). The first
+    setting's trials are the run's, row for row (one scene: scene 0's key is the same at any
+    scene count); the position-controlled arm is never ``blocked``."""
     c, _ = paper_run
     sweep = tiny_config(tmp_path)
     sweep.scenes = 1
-    sweep.sweep = ({}, {"depth_noise_std_m": 0.0})
+    sweep.sweep = ({}, {"schedule": {"stop": "none"}})
+    runners = len(evaluation._RUNNERS)
     result = evaluation.run(sweep, progress_bar=False)
-    assert [s["setting"] for s in result["settings"]] == [{}, {"depth_noise_std_m": 0.0}]
+    assert len(evaluation._RUNNERS) == runners  # nothing compiled
+    assert [s["setting"] for s in result["settings"]] == [{}, {"schedule": {"stop": "none"}}]
     rows = read_trials(tmp_path)
     again = [r for r in rows if r["setting"] == 0]
     assert again and again == [r for r in read_trials(c.workdir) if r["scene"] == 0]
-    noise_free = [r for r in rows if r["setting"] == 1]
-    assert [(r["success"], r["reason"]) for r in noise_free] == [(r["success"], r["reason"]) for r in again]
+    no_stop = [r for r in rows if r["setting"] == 1]
+    assert [(r["scene"], r["attempt"]) for r in no_stop] == [(r["scene"], r["attempt"]) for r in again]
+    assert all(r["reason"] != "blocked" for r in no_stop)
     md = open(os.path.join(tmp_path, "summary.md")).read()
-    assert "## Sweep" in md and "depth_noise_std_m=0.0" in md
+    assert "## Sweep" in md and "schedule.stop=none" in md
 
 
 @pytest.mark.slow

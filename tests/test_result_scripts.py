@@ -1,0 +1,60 @@
+"""scripts/compare_runs.py and scripts/analyze_trials.py on hand-made trial rows: a sweep's
+settings come out as separate runs, the obstacle table counts what a hand count gives.
+No JAX, no MJX: fast."""
+
+import importlib.util
+import json
+import os
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def script(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "scripts", name + ".py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def row(setting, method, scene, success, pads_free=True, pads_hit=None, obj="apple"):
+    return dict(setting=setting, experiment="exp2", method=method, scene=scene, attempt=0, object=obj, success=success,
+                reason="ok" if success else "blocked", blocked_by="none" if success else "other_object", counted=True,
+                placement_ok=True, scene_objects=1, scene_removed=int(success), pads_free=pads_free, pads_hit=pads_hit)
+
+
+def write_run(path, rows):
+    os.makedirs(path, exist_ok=True)
+    with open(os.path.join(path, "summary.json"), "w") as f:
+        json.dump({"protocol": "paper"}, f)
+    with open(os.path.join(path, "trials.jsonl"), "w") as f:
+        f.write("\n".join(json.dumps(r) for r in rows) + "\n")
+
+
+def test_compare_runs_splits_a_sweep_by_setting(tmp_path):
+    # Setting 0: idt 3 of 4; setting 1: idt 1 of 4 on the same scenes.
+    rows = [row(0, "idt", s, s < 3) for s in range(4)] + [row(1, "idt", s, s < 1) for s in range(4)]
+    write_run(tmp_path / "arms", rows)
+    runs = script("compare_runs").load(f"{tmp_path / 'arms'}=arms")
+    assert [label for label, _ in runs] == ["arms[0]", "arms[1]"]
+    rates = [s["experiments"]["exp2"]["idt"]["success_rate"] for _, s in runs]
+    assert rates == [0.75, 0.25]
+    # One setting: one run under its own label.
+    write_run(tmp_path / "one", rows[:4])
+    assert [label for label, _ in script("compare_runs").load(str(tmp_path / "one"))] == ["one"]
+
+
+def test_obstacle_table_counts_pad_hits_per_method_against_pca():
+    analyze = script("analyze_trials")
+    rows = (
+        [row(0, "pca", s, False, False, "sprite_can") for s in range(4)]
+        + [row(0, "idt", 0, False, False, "sprite_can")]
+        + [row(0, "pca", 9, False, False, "board_eraser")] + [row(0, "idt", s, False, False, "board_eraser") for s in (1, 2)]
+        + [row(0, "idt", 5, True)]  # pads free: not counted
+        + [row(1, "idt", s, False, False, "sprite_can") for s in range(3)]  # another setting
+    )
+    lines = analyze.obstacle_table(rows, "exp2", setting=0)
+    body = {line.split(" |")[0].lstrip("| "): line for line in lines[2:]}
+    # Sorted by height: the 35 mm eraser (marked: lower than the generator's obstacles) first.
+    assert list(body) == ["board_eraser (35) *", "sprite_can (122)"]
+    assert body["board_eraser (35) *"].endswith("| 2 | 1 | 2.00 |")
+    assert body["sprite_can (122)"].endswith("| 1 | 4 | 0.25 |")
