@@ -10,6 +10,9 @@ from ml_collections import config_flags
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "evaluation config (configs/eval_*.py)", lock_config=True)
 _DISTRIBUTED = flags.DEFINE_bool("distributed", False, "call jax.distributed.initialize() first (multi-host)")
+_CACHE = flags.DEFINE_string(
+    "compilation_cache", None, "folder of JAX's persistent compilation cache ('' = off; default: idt_jax.compile_cache.DEFAULT_DIR)"
+)
 
 
 def main(argv):
@@ -21,6 +24,9 @@ def main(argv):
         raise app.UsageError("--config is required, e.g. --config configs/eval_quick.py")
     import jax
 
+    from idt_jax import compile_cache
+
+    compile_cache.enable(compile_cache.DEFAULT_DIR if _CACHE.value is None else _CACHE.value)
     if _DISTRIBUTED.value:
         jax.distributed.initialize()
     from envs import evaluation
