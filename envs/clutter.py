@@ -36,7 +36,7 @@ from flax import struct
 from mujoco import mjx
 
 from envs import grasp_execution as ge
-from envs import gripper, objects, placement, scene
+from envs import gripper, objects, placement, raycast, scene
 from idt_jax import camera as camera_lib
 from idt_jax import planner as planner_lib
 from idt_jax.numerics import full_precision
@@ -44,6 +44,7 @@ from idt_jax.numerics import full_precision
 ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target", "physics_error")
 # What a ``blocked`` attempt's protective stop pressed into (StepInfo.blocked_by).
 BLOCKED_BY = ("none", "table", "target", "other_object", "robot")
+CAMERA_CASTERS = ("mjx", "slots")
 INVALID_GRASP, NO_TARGET, PHYSICS_ERROR = len(ge.REASONS), len(ge.REASONS) + 1, len(ge.REASONS) + 2
 
 
@@ -65,6 +66,11 @@ def default_config() -> ml_collections.ConfigDict:
     c.image_height = 240
     c.camera_height_m = 0.65
     c.ray_chunks = 1  # cast the image in this many sequential passes (memory at many worlds)
+    # The depth camera's ray caster: "mjx" (mjx.ray, every geom of the model for every ray)
+    # or "slots" (envs/raycast.py: only the table and the slots' geoms, the origin mapped
+    # once per geom; the same images to float rounding, tests/test_raycast.py). "mjx" stays
+    # the default until the GPU measurements of Table 3 are repeated with "slots".
+    c.camera_caster = "mjx"
     c.depth_noise_std_m = 0.0
     c.depth_hole_fraction = 0.0
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
@@ -153,6 +159,8 @@ class ClutterEnv:
         d0 = ge.place_arm(d0, self.handles, self.q_home, gripper.STROKE_M / 2)
         self._d0 = scene.hold_parked(d0, self.handles, self._weights[template_objects], np.ones(n_slots, bool))
         self._rays = self._camera_rays()
+        seen = np.isin(np.asarray(self.model.geom_group), (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP))
+        self._ray_candidates = raycast.candidates(self.model, np.flatnonzero(seen))
 
     # ------------------------------------------------------------------ config checks
     def _validate(self, c):
@@ -169,6 +177,8 @@ class ClutterEnv:
                 raise ValueError(f"{name} must be >= 0 (seconds or metres), got {c[name]!r}")
         if int(c.ray_chunks) < 1 or int(c.placement_candidates) < 1:
             raise ValueError(f"ray_chunks and placement_candidates must be >= 1, got {c.ray_chunks} and {c.placement_candidates}")
+        if c.camera_caster not in CAMERA_CASTERS:
+            raise ValueError(f"camera_caster must be one of {CAMERA_CASTERS}, got {c.camera_caster!r}")
         if not c.camera_height_m > 0.3:
             raise ValueError(
                 f"camera_height_m = {c.camera_height_m!r}: the camera looks down at the table (z = 0) and must be above "
@@ -369,7 +379,11 @@ class ClutterEnv:
         origin = self.T_world_camera[:3, 3]
         groups = tuple(int(g in (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)) for g in range(6))
         model = self.world_model(state.slot_object)
-        cast = jax.vmap(lambda v: mjx.ray(model, state.data, origin, v, geomgroup=groups))
+        if self.config.camera_caster == "slots":
+            d = state.data
+            cast = lambda v: raycast.cast(self._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, origin, v)
+        else:
+            cast = jax.vmap(lambda v: mjx.ray(model, state.data, origin, v, geomgroup=groups))
         if chunks <= 1 or dirs.shape[0] % chunks:
             return cast(dirs)
         dist, geom = jax.lax.map(cast, dirs.reshape(chunks, -1, 3))

@@ -1,0 +1,91 @@
+"""Depth + segmentation images per second of the clutter env's two ray casters on the same
+settled scenes: ``camera_caster="mjx"`` (``mjx.ray``) and ``"slots"`` (``envs/raycast.py``).
+
+    python bench/bench_raycast.py                        # GPU sizes: 1024 worlds, 320 x 240
+    python bench/bench_raycast.py --worlds 8 --width 160 --height 120    # a CPU run
+
+Scenes: ``--worlds`` five-object exp2 scenes, reset one after another (``lax.map``: a
+vmapped MJX reset compiles for minutes on a CPU), then both casters render all of them in
+one vmapped ``observe`` call, ``--ray_chunks`` passes each. Timing: the two casters
+alternate, ``--reps`` times each, and the table gives medians and the median of the paired
+ratios (a shared machine's load hits both alike). The images are compared too: the largest
+depth difference and the count of segmentation pixels that differ. Prints one table last;
+``--out FILE`` also writes it as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+
+import envs
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--worlds", type=int, default=1024)
+    ap.add_argument("--width", type=int, default=320)
+    ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--ray_chunks", type=int, default=1)
+    ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--out", default="")
+    a = ap.parse_args()
+    common = dict(object_set="exp2", num_objects=5, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
+    casters = {name: envs.make("ur5_clutter", camera_caster=name, **common) for name in ("mjx", "slots")}
+    env = casters["mjx"]
+    mask = env.object_mask("exp2")
+    keys = jax.random.split(jax.random.PRNGKey(0), a.worlds)
+    t = time.perf_counter()
+    states = jax.block_until_ready(jax.jit(lambda k: jax.lax.map(lambda kk: env.reset(kk, mask), k))(keys))
+    reset_s = time.perf_counter() - t
+
+    observe, compile_s, images = {}, {}, {}
+    for name, e in casters.items():
+        f = jax.jit(jax.vmap(e.observe))
+        t = time.perf_counter()
+        observe[name] = f.lower(states).compile()
+        compile_s[name] = time.perf_counter() - t
+        images[name] = jax.block_until_ready(observe[name](states))
+
+    times = {name: [] for name in casters}
+    for _ in range(a.reps):
+        for name in casters:
+            t = time.perf_counter()
+            jax.block_until_ready(observe[name](states))
+            times[name].append(time.perf_counter() - t)
+    ratios = [m / s for m, s in zip(times["mjx"], times["slots"])]
+    depth_diff = float(jnp.max(jnp.abs(images["mjx"][0] - images["slots"][0])))
+    seg_diff = int(jnp.sum(images["mjx"][1] != images["slots"][1]))
+    result = {
+        "device": jax.devices()[0].device_kind,
+        "worlds": a.worlds, "width": a.width, "height": a.height, "ray_chunks": a.ray_chunks, "reps": a.reps,
+        "reset_s": reset_s,
+        "casters": {
+            name: {"compile_s": compile_s[name], "median_s": statistics.median(times[name]),
+                   "images_per_s": a.worlds / statistics.median(times[name])}
+            for name in casters
+        },
+        "slots_speedup_paired_median": statistics.median(ratios),
+        "max_depth_difference_m": depth_diff,
+        "segmentation_pixels_differing": seg_diff,
+        "pixels": a.worlds * a.width * a.height,
+    }
+    if a.out:
+        with open(a.out, "w") as f:
+            json.dump(result, f, indent=1)
+    print(f"{a.worlds} worlds, {a.width} x {a.height}, {a.ray_chunks} ray chunk(s), {result['device']}")
+    print("| caster | compile s | median s per call | images/s |")
+    print("|---|---|---|---|")
+    for name, r in result["casters"].items():
+        print(f"| {name} | {r['compile_s']:.1f} | {r['median_s']:.4f} | {r['images_per_s']:.1f} |")
+    print(f"slots / mjx speed (median of {a.reps} paired ratios): {result['slots_speedup_paired_median']:.2f}x; "
+          f"largest depth difference {1000 * depth_diff:.4f} mm; segmentation pixels differing: {seg_diff} of {result['pixels']}")
+
+
+if __name__ == "__main__":
+    main()

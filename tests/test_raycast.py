@@ -1,0 +1,75 @@
+"""envs/raycast.py against C MuJoCo's own ray caster (mj_ray, one ray at a time in plain
+Python) on a world of rotated boxes, spheres and capsules over a plane. (The env's camera
+with this caster against its mjx.ray camera: tests/test_clutter_env.py.)"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from envs import raycast
+
+XML = """
+<mujoco>
+  <worldbody>
+    <geom name="table" type="plane" size="0 0 0.05"/>
+    <geom name="tile" type="plane" size="0.05 0.04 0.01" pos="-0.2 0.15 0.02" euler="0 0 30"/>
+    <geom type="box" size="0.03 0.02 0.01" pos="0.05 0.02 0.01" euler="0 0 35"/>
+    <geom type="box" size="0.04 0.01 0.02" pos="-0.08 -0.05 0.03" euler="20 10 -50"/>
+    <geom type="sphere" size="0.026" pos="0.12 -0.1 0.026"/>
+    <geom type="capsule" size="0.012 0.05" pos="-0.1 0.1 0.012" euler="90 0 20"/>
+    <geom type="capsule" size="0.015 0.03" pos="0.15 0.12 0.045"/>
+    <geom type="box" size="0.02 0.02 0.02" pos="0 0 0.9"/>
+  </worldbody>
+</mujoco>
+"""
+ORIGIN = np.array([0.01, -0.02, 0.65])
+
+
+def directions(n=48):
+    """A fan of directions from above: a grid over +-0.45 in x and y at z = -1, with
+    axis-parallel ones (exact zeros) included."""
+    g = np.linspace(-0.45, 0.45, n)
+    x, y = np.meshgrid(g, g)
+    d = np.stack([x.ravel(), y.ravel(), -np.ones(x.size)], -1)
+    return np.concatenate([d, [[0.0, 0.0, -1.0], [0.1, 0.0, -1.0], [0.0, -0.2, -1.0], [0.3, 0.3, 0.2]]])
+
+
+@pytest.fixture(scope="module")
+def world():
+    model = mujoco.MjModel.from_xml_string(XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def mujoco_reference(model, data, dirs):
+    """C MuJoCo, one ray at a time: distance (-1 = none) and geom id."""
+    dist, ids = [], []
+    geom = np.zeros(1, np.int32)
+    for v in dirs:
+        dist.append(mujoco.mj_ray(model, data, ORIGIN, v, None, 1, -1, geom))
+        ids.append(int(geom[0]))
+    return np.asarray(dist), np.asarray(ids)
+
+
+def test_matches_mujoco_ray(world):
+    model, data = world
+    dirs = directions()
+    cands = raycast.candidates(model, np.arange(model.ngeom))
+    cast = jax.jit(lambda size, pos, mat, v: raycast.cast(cands, size, pos, mat, jnp.asarray(ORIGIN, jnp.float32), v))
+    dist, ids = cast(model.geom_size, data.geom_xpos, data.geom_xmat, jnp.asarray(dirs, jnp.float32))
+    want_dist, want_ids = mujoco_reference(model, data, dirs)
+    hit = want_ids >= 0
+    assert hit.sum() > 0.9 * len(dirs) and len(set(want_ids[hit])) == model.ngeom - 1  # the box above the camera: unseen
+    assert not hit[-1]  # pointing up, away from everything: no hit
+    np.testing.assert_array_equal(np.asarray(ids), want_ids)
+    np.testing.assert_allclose(np.asarray(dist)[hit], want_dist[hit], atol=1e-5)
+    assert np.all(np.asarray(dist)[~hit] == -1.0)
+
+
+def test_refuses_unsupported_geoms():
+    model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom type="ellipsoid" size="0.1 0.2 0.3"/></worldbody></mujoco>')
+    with pytest.raises(ValueError, match="ELLIPSOID"):
+        raycast.candidates(model, [0])
