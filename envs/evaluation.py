@@ -49,7 +49,10 @@ def default_config() -> ml_collections.ConfigDict:
     c.experiments = ("exp1", "exp2")  # object set names (envs.objects.OBJECT_SETS)
     c.scenes = 1000  # per experiment, method and setting
     c.seed = 0
-    c.worlds_per_device = 1024  # scenes per device per compiled call
+    # Worlds (one scene of one experiment and method each) per device per compiled call; a
+    # call holds any mix of experiments and methods, so the whole run is
+    # experiments x methods x scenes worlds in ceil(that / (worlds_per_device x devices)) calls.
+    c.worlds_per_device = 1024
     c.vmap_worlds = 0  # worlds vmapped together inside a device (0 = all, 1 = one by one)
     c.figure_scenes = 3  # scenes drawn in grasps.png (0 = no figure)
     # Clutter env overrides (envs.clutter.default_config); object_set is set to the union
@@ -88,9 +91,11 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
 
 
 def make_runner(env: clutter.ClutterEnv, config):
-    """-> run_chunk(keys (B, 2) uint32, method_index, object_mask, arm) -> Episode with
-    leading B. ``arm``: a :class:`grasp_execution.ArmModel` (data, not part of the compiled
-    program: one compilation serves every arm model).
+    """-> run_chunk(keys (B, 2) uint32, method_index (B,) int, object_mask (B, n_objects)
+    bool, arm) -> Episode with leading B. Each world has its own method and object set, so
+    one call can hold the scenes of every (experiment, method) cell. ``arm``: a
+    :class:`grasp_execution.ArmModel` (data, not part of the compiled program: one
+    compilation serves every arm model).
 
     B must be a multiple of the local device count."""
     for m in config.policy_modules:
@@ -102,23 +107,28 @@ def make_runner(env: clutter.ClutterEnv, config):
     vmap_worlds = int(config.vmap_worlds)
 
     def local(keys, method_index, object_mask, arm):
-        one = lambda k: episode(env, policies, method_index, k, object_mask, arm)
+        one = lambda world: episode(env, policies, world[1], world[0], world[2], arm)
+        worlds = (keys, method_index, object_mask)
         if vmap_worlds == 1:
-            return jax.lax.map(one, keys)
-        return jax.lax.map(one, keys, batch_size=vmap_worlds or keys.shape[0])
+            return jax.lax.map(one, worlds)
+        return jax.lax.map(one, worlds, batch_size=vmap_worlds or keys.shape[0])
 
-    sharded = jax.shard_map(local, mesh=mesh, in_specs=(P("worlds"), P(), P(), P()), out_specs=P("worlds"), check_vma=False)
+    worlds = P("worlds")
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(worlds, worlds, worlds, P()), out_specs=worlds, check_vma=False)
     run = jax.jit(sharded)
     key_sharding = NamedSharding(mesh, P("worlds"))
     compiled = []
     # Seconds spent compiling (ahead of time, once), on the devices, and gathering results.
     timings = {"compile_s": 0.0, "device_s": 0.0, "gather_s": 0.0, "calls": 0}
 
+    def put(x):
+        x = np.asarray(x)
+        if jax.process_count() > 1:
+            return jax.make_array_from_process_local_data(key_sharding, x)
+        return jax.device_put(x, key_sharding)
+
     def run_chunk(keys, method_index, object_mask, arm):
-        keys = jax.make_array_from_process_local_data(key_sharding, np.asarray(keys)) if jax.process_count() > 1 else (
-            jax.device_put(keys, key_sharding)
-        )
-        args = (keys, jnp.int32(method_index), jnp.asarray(object_mask), arm)
+        args = (put(keys), put(np.asarray(method_index, np.int32)), put(np.asarray(object_mask, bool)), arm)
         t = time.perf_counter()
         if not compiled:
             compiled.append(run.lower(*args).compile())
@@ -241,25 +251,39 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         run_chunk = make_runner(env, config)
         cache[signature] = (env, run_chunk)
     n_dev = jax.device_count()
+    scenes = int(config.scenes)
+    # Every (experiment, method, scene) is one world; a call holds worlds_per_device worlds
+    # per device of any cells (cell-major order, so a cell's scenes are consecutive).
+    cells = [(e, exp, m, method) for e, exp in enumerate(config.experiments) for m, method in enumerate(config.methods)]
+    work = [(c, s) for c in range(len(cells)) for s in range(scenes)]
     chunk = max(1, int(config.worlds_per_device)) * n_dev
-    chunk = min(chunk, -(-int(config.scenes) // n_dev) * n_dev)  # no more padding than needed
+    chunk = min(chunk, -(-len(work) // n_dev) * n_dev)  # no more padding than needed
+    masks = {exp: np.asarray(env.object_mask(exp)) for exp in config.experiments}
+    keys_of = {e: scene_keys(config.seed, e, 0, scenes) for e in range(len(config.experiments))}
     rows, t0, scenes_done, host_s = [], time.perf_counter(), 0, 0.0
-    for e, exp in enumerate(config.experiments):
-        mask = env.object_mask(exp)
-        for m, method in enumerate(config.methods):
-            for start in range(0, int(config.scenes), chunk):
-                count = min(chunk, int(config.scenes) - start)
-                keys = scene_keys(config.seed, e, start, chunk)  # padded to the compiled size
-                episode = run_chunk(keys, m, mask, arm)
-                t_host = time.perf_counter()
-                episode = jax.tree_util.tree_map(lambda x: x[:count], episode)
-                rows += trial_rows(
-                    episode, env, experiment=exp, method=method, first_scene=start, seed=config.seed, setting_index=setting_index
-                )
-                host_s += time.perf_counter() - t_host
-                scenes_done += count
-                if progress is not None:
-                    progress.update(count)
+    for start in range(0, len(work), chunk):
+        items = work[start : start + chunk]
+        padded = items + [items[-1]] * (chunk - len(items))  # to the compiled size; dropped below
+        keys = np.stack([keys_of[cells[c][0]][s] for c, s in padded])
+        methods = np.asarray([cells[c][2] for c, _ in padded], np.int32)
+        object_masks = np.stack([masks[cells[c][1]] for c, _ in padded])
+        episode = run_chunk(keys, methods, object_masks, arm)
+        t_host = time.perf_counter()
+        i = 0
+        while i < len(items):  # one run of consecutive worlds of one cell at a time
+            c, first = items[i]
+            j = i
+            while j < len(items) and items[j][0] == c:
+                j += 1
+            _, exp, _, method = cells[c]
+            part = jax.tree_util.tree_map(lambda x, i=i, j=j: x[i:j], episode)
+            rows += trial_rows(part, env, experiment=exp, method=method, first_scene=first, seed=config.seed,
+                               setting_index=setting_index)
+            i = j
+        host_s += time.perf_counter() - t_host
+        scenes_done += len(items)
+        if progress is not None:
+            progress.update(len(items))
     timings = dict(run_chunk.timings, rows_s=host_s)  # cumulative over the settings sharing this runner
     return env, rows, scenes_done / (time.perf_counter() - t0), timings
 
