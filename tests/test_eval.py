@@ -39,14 +39,17 @@ from envs import evaluation
 from test_eval import tiny_config
 assert jax.device_count() == 4, jax.devices()
 c = tiny_config({workdir!r})
-c.scenes = 4  # one per device
+# Two methods x 2 scenes = 4 worlds: one call, one world per device, two cells mixed in it.
+c.methods = ("pca", "maf")
+c.scenes = 2
 evaluation.run(c, progress_bar=False)
 """
 
 
 @pytest.fixture(scope="module")
 def four_device_run(tmp_path_factory):
-    """Started first so it compiles on the second core while this process works."""
+    """Started first so it compiles on the second core while this process works. Its pca
+    cell is the in-process run's (same keys); its maf cell shares the call."""
     workdir = tmp_path_factory.mktemp("four_devices")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     code = FOUR_DEVICES.format(root=ROOT, tests=os.path.join(ROOT, "tests"), workdir=str(workdir))
@@ -153,16 +156,23 @@ def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_r
 
 @pytest.mark.slow
 def test_four_devices_give_the_same_trials(paper_run, four_device_run):
+    """4 devices, one call holding the pca and maf cells' scenes: the pca rows are the
+    1-device run's; the maf rows attempt the same scenes' objects in the same order."""
     c, _ = paper_run
     proc, workdir = four_device_run
     out, _ = proc.communicate(timeout=900)
     assert proc.returncode == 0, out[-3000:]
+    summary = json.load(open(os.path.join(workdir, "summary.json")))
+    assert summary["timings"]["calls"] == 1  # 2 cells x 2 scenes on 4 devices: one call
     one = read_trials(c.workdir)
-    # Scenes are independent: the 4-device run's scenes 0..1 are the 1-device run's.
-    four = [r for r in read_trials(workdir) if r["scene"] < c.scenes]
+    rows = read_trials(workdir)
+    four = [r for r in rows if r["method"] == "pca"]
+    maf = [r for r in rows if r["method"] == "maf"]
     # The same scenes, objects and attempt order.
     order = lambda rows: [(r["scene"], r["attempt"], r["slot"], r["object"]) for r in rows]
     assert order(four) == order(one)
+    first = lambda rows: [o for o in order(rows) if o[1] == 0]
+    assert first(maf) == first(one)  # the same scene and first target for the other method
     # Every scene's first attempt sees the same settled scene up to float rounding (XLA
     # compiles the 4-device program differently), so plans the same grasp.
     for a, b in zip(four, one):
