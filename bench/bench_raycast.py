@@ -1,5 +1,6 @@
 """Depth + segmentation images per second of the clutter env's two ray casters on the same
-settled scenes: ``camera_caster="mjx"`` (``mjx.ray``) and ``"slots"`` (``envs/raycast.py``).
+settled scenes: ``camera_caster="mjx"`` (``mjx.ray``), ``"slots"`` and ``"culled"``
+(``envs/raycast.py``).
 
     python bench/bench_raycast.py                        # GPU sizes: 1024 worlds, 320 x 240
     python bench/bench_raycast.py --worlds 8 --width 160 --height 120    # a CPU run
@@ -22,8 +23,10 @@ import time
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import envs
+from envs import raycast
 
 
 def main():
@@ -36,7 +39,7 @@ def main():
     ap.add_argument("--out", default="")
     a = ap.parse_args()
     common = dict(object_set="exp2", num_objects=5, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks)
-    casters = {name: envs.make("ur5_clutter", camera_caster=name, **common) for name in ("mjx", "slots")}
+    casters = {name: envs.make("ur5_clutter", camera_caster=name, **common) for name in ("mjx", "slots", "culled")}
     env = casters["mjx"]
     mask = env.object_mask("exp2")
     keys = jax.random.split(jax.random.PRNGKey(0), a.worlds)
@@ -58,9 +61,19 @@ def main():
             t = time.perf_counter()
             jax.block_until_ready(observe[name](states))
             times[name].append(time.perf_counter() - t)
-    ratios = [m / s for m, s in zip(times["mjx"], times["slots"])]
-    depth_diff = float(jnp.max(jnp.abs(images["mjx"][0] - images["slots"][0])))
-    seg_diff = int(jnp.sum(images["mjx"][1] != images["slots"][1]))
+    # The culled caster's overflowed tiles (holes), per world, from the caster itself.
+    c = casters["culled"]
+
+    def overflows(state):
+        model = c.world_model(state.slot_object)
+        d = state.data
+        return raycast.cast_culled(c._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, c.T_world_camera[:3, 3],
+                                   c._rays, c._ray_tiles, raycast.CULL_K, a.ray_chunks)[2]
+
+    overflowed = np.asarray(jax.jit(jax.vmap(overflows))(states))
+    ratios = {name: statistics.median([m / s for m, s in zip(times["mjx"], times[name])]) for name in ("slots", "culled")}
+    depth_diff = {name: float(jnp.max(jnp.abs(images["mjx"][0] - images[name][0]))) for name in ("slots", "culled")}
+    seg_diff = {name: int(jnp.sum(images["mjx"][1] != images[name][1])) for name in ("slots", "culled")}
     result = {
         "device": jax.devices()[0].device_kind,
         "worlds": a.worlds, "width": a.width, "height": a.height, "ray_chunks": a.ray_chunks, "reps": a.reps,
@@ -70,9 +83,12 @@ def main():
                    "images_per_s": a.worlds / statistics.median(times[name])}
             for name in casters
         },
-        "slots_speedup_paired_median": statistics.median(ratios),
+        "speedup_over_mjx_paired_median": ratios,
         "max_depth_difference_m": depth_diff,
         "segmentation_pixels_differing": seg_diff,
+        "culled_overflowed_tiles_per_world": overflowed.tolist(),
+        "culled_k": {str(k): v for k, v in raycast.CULL_K.items()},
+        "camera_tile": int(c.config.camera_tile),
         "pixels": a.worlds * a.width * a.height,
     }
     if a.out:
@@ -83,8 +99,10 @@ def main():
     print("|---|---|---|---|")
     for name, r in result["casters"].items():
         print(f"| {name} | {r['compile_s']:.1f} | {r['median_s']:.4f} | {r['images_per_s']:.1f} |")
-    print(f"slots / mjx speed (median of {a.reps} paired ratios): {result['slots_speedup_paired_median']:.2f}x; "
-          f"largest depth difference {1000 * depth_diff:.4f} mm; segmentation pixels differing: {seg_diff} of {result['pixels']}")
+    for name in ("slots", "culled"):
+        print(f"{name} / mjx speed (median of {a.reps} paired ratios): {ratios[name]:.2f}x; largest depth difference "
+              f"{1000 * depth_diff[name]:.4f} mm; segmentation pixels differing: {seg_diff[name]} of {result['pixels']}")
+    print(f"culled: overflowed tiles (holes) per world: max {overflowed.max()}, total {overflowed.sum()}")
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ from idt_jax.numerics import full_precision
 ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target", "physics_error")
 # What a ``blocked`` attempt's protective stop pressed into (StepInfo.blocked_by).
 BLOCKED_BY = ("none", "table", "target", "other_object", "robot")
-CAMERA_CASTERS = ("mjx", "slots")
+CAMERA_CASTERS = ("mjx", "slots", "culled")
 INVALID_GRASP, NO_TARGET, PHYSICS_ERROR = len(ge.REASONS), len(ge.REASONS) + 1, len(ge.REASONS) + 2
 
 
@@ -66,11 +66,15 @@ def default_config() -> ml_collections.ConfigDict:
     c.image_height = 240
     c.camera_height_m = 0.65
     c.ray_chunks = 1  # cast the image in this many sequential passes (memory at many worlds)
-    # The depth camera's ray caster: "mjx" (mjx.ray, every geom of the model for every ray)
-    # or "slots" (envs/raycast.py: only the table and the slots' geoms, the origin mapped
-    # once per geom; the same images to float rounding, tests/test_raycast.py). "mjx" stays
-    # the default until the GPU measurements of Table 3 are repeated with "slots".
+    # The depth camera's ray caster: "mjx" (mjx.ray, every geom of the model for every ray),
+    # "slots" (envs/raycast.py: only the table and the slots' geoms, the origin mapped once
+    # per geom) or "culled" (as "slots", each camera_tile x camera_tile pixel tile tested
+    # only against the geoms whose bounding spheres meet it, raycast.CULL_K per type; a
+    # tile that meets more comes back as holes). The same images to float rounding
+    # (tests/test_raycast.py). "mjx" stays the default until Table 3 is re-measured on a
+    # GPU with the others.
     c.camera_caster = "mjx"
+    c.camera_tile = 8
     c.depth_noise_std_m = 0.0
     c.depth_hole_fraction = 0.0
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
@@ -161,6 +165,8 @@ class ClutterEnv:
         self._rays = self._camera_rays()
         seen = np.isin(np.asarray(self.model.geom_group), (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP))
         self._ray_candidates = raycast.candidates(self.model, np.flatnonzero(seen))
+        if c.camera_caster == "culled":
+            self._ray_tiles = raycast.make_tiles(np.asarray(self._rays), c.image_height, c.image_width, int(c.camera_tile))
 
     # ------------------------------------------------------------------ config checks
     def _validate(self, c):
@@ -170,7 +176,7 @@ class ClutterEnv:
                 raise ValueError(f"{name} must be an integer, got {value!r}")
             return int(value)
 
-        for name in ("num_objects", "placement_candidates", "image_width", "image_height", "ray_chunks"):
+        for name in ("num_objects", "placement_candidates", "image_width", "image_height", "ray_chunks", "camera_tile"):
             integer(name)
         for name in ("settle_s", "after_attempt_settle_s", "depth_noise_std_m", "min_grasp_height_m"):
             if not c[name] >= 0:
@@ -379,8 +385,14 @@ class ClutterEnv:
         origin = self.T_world_camera[:3, 3]
         groups = tuple(int(g in (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)) for g in range(6))
         model = self.world_model(state.slot_object)
-        if self.config.camera_caster == "slots":
-            d = state.data
+        d = state.data
+        if self.config.camera_caster == "culled" and dirs.shape[0] == self._rays.shape[0]:  # a whole image
+            dist, geom, _ = raycast.cast_culled(
+                self._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, origin, dirs, self._ray_tiles, raycast.CULL_K,
+                chunks,
+            )
+            return dist, geom
+        if self.config.camera_caster in ("slots", "culled"):
             cast = lambda v: raycast.cast(self._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, origin, v)
         else:
             cast = jax.vmap(lambda v: mjx.ray(model, state.data, origin, v, geomgroup=groups))

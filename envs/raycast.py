@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -131,3 +132,129 @@ def cast(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs):
         best_id = jnp.where(closer, jnp.asarray(ids, jnp.int32)[k], best_id)
     hit = jnp.isfinite(best_t)
     return jnp.where(hit, best_t, -1.0), jnp.where(hit, best_id, -1)
+
+
+# ---------------------------------------------------------------------------- culling
+#
+# Most rays pass near few geoms. ``cast_culled`` groups the rays into tiles (a square of
+# pixels), bounds each tile's rays by a cone and each geom by a sphere, and tests each ray
+# only against the ``k`` nearest-in-list geoms of each type whose sphere meets its tile's
+# cone. Shapes stay fixed (``k`` per type and tile), so a tile that meets more geoms of a
+# type than ``k`` cannot be rendered correctly: its pixels come back as holes (distance -1,
+# geom -1, as a depth camera's dropouts) and are counted, never silently wrong.
+
+SPARE_SIZE_M = 0.0011  # a slot's spare geom has every size 1 mm and sits inside its object
+# Geoms tested per tile and type: enough for every tile of the bench's dense five-object
+# scenes at 320 x 240 with 8-pixel tiles (bench/bench_raycast.py prints the overflows).
+CULL_K = {SPHERE: 4, CAPSULE: 4, BOX: 8}
+
+
+class Tiles(NamedTuple):
+    """Rays grouped in square tiles (static): ``order`` (T * P,) indices into the image's
+    row-major rays, tile by tile; ``axis`` (T, 3) unit cone axes; ``half_angle`` (T,)
+    radians, the largest angle between a tile's axis and its rays."""
+
+    order: np.ndarray
+    axis: np.ndarray
+    half_angle: np.ndarray
+    pixels: int
+
+
+def make_tiles(dirs, height: int, width: int, tile: int) -> Tiles:
+    """``dirs`` (height * width, 3) row-major ray directions -> tiles of ``tile`` x ``tile``
+    pixels; raises ValueError unless ``tile`` divides both sides."""
+    if tile < 1 or height % tile or width % tile:
+        raise ValueError(f"camera tile {tile} must divide the image {width} x {height}")
+    idx = np.arange(height * width).reshape(height // tile, tile, width // tile, tile).transpose(0, 2, 1, 3)
+    order = idx.reshape(-1, tile * tile)
+    d = np.asarray(dirs, np.float64)[order]
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    axis = d.mean(1)
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    half = np.arccos(np.clip(np.einsum("tpi,ti->tp", d, axis), -1.0, 1.0)).max(1)
+    return Tiles(order.reshape(-1), axis.astype(np.float32), (half + 1e-6).astype(np.float32), tile * tile)
+
+
+def _bounding_radius(geom_type, size):
+    if geom_type == SPHERE:
+        return size[:, 0]
+    if geom_type == CAPSULE:
+        return size[:, 0] + size[:, 1]
+    return jnp.linalg.norm(size, axis=-1)  # box
+
+
+def _spare(geom_type, size):
+    n = {SPHERE: 1, CAPSULE: 2, BOX: 3}[geom_type]
+    return jnp.all(size[:, :n] <= SPARE_SIZE_M, -1)
+
+
+def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs, tiles: Tiles, k: dict, chunks: int = 1):
+    """As :func:`cast`, with each tile's rays tested only against the geoms near it.
+
+    ``dirs`` (R, 3) the image's row-major directions (those ``tiles`` was made from);
+    ``k``: geoms tested per tile, per type (``{SPHERE: 4, CAPSULE: 4, BOX: 8}``; planes are
+    always tested); ``chunks``: the tiles are cast in that many sequential passes (memory
+    at many worlds; it must divide the tile count, else one pass). -> (distance (R,), geom
+    id (R,), overflowed tiles (int32 scalar)); the overflowed tiles' pixels are -1 / -1."""
+    n_tiles = tiles.axis.shape[0]
+    tile_dirs = dirs[tiles.order].reshape(n_tiles, tiles.pixels, 3)
+    axis, half_angle = jnp.asarray(tiles.axis), jnp.asarray(tiles.half_angle)
+    # Per geom, once per image: bounding sphere as seen from the origin, frame, spare flag.
+    near = {}
+    for geom_type, ids in cands.ids.items():
+        if geom_type == PLANE:
+            continue
+        size = geom_size[ids]
+        to_centre = geom_xpos[ids] - origin
+        dist = jnp.linalg.norm(to_centre, axis=-1)
+        radius = _bounding_radius(geom_type, size)
+        angular = jnp.where(dist > radius, jnp.arcsin(jnp.clip(radius / jnp.maximum(dist, 1e-9), 0.0, 1.0)), jnp.pi)
+        unit = to_centre / jnp.maximum(dist, 1e-9)[:, None]
+        R = geom_xmat[ids].reshape(-1, 3, 3)
+        local_origin = jnp.einsum("gji,gj->gi", R, origin - geom_xpos[ids])
+        near[geom_type] = (unit, angular, ~_spare(geom_type, size), R, local_origin, size)
+
+    def one_pass(part):
+        tdirs, taxis, thalf = part
+        n = tdirs.shape[0]
+        best_t = jnp.full((n, tiles.pixels), jnp.inf, dirs.dtype)
+        best_id = jnp.full((n, tiles.pixels), -1, jnp.int32)
+        overflow = jnp.zeros(n, bool)
+        for geom_type, ids in cands.ids.items():
+            if geom_type == PLANE:  # the table: every ray
+                t, g = cast(Candidates({PLANE: ids}), geom_size, geom_xpos, geom_xmat, origin, tdirs.reshape(-1, 3))
+                t = jnp.where(g >= 0, t, jnp.inf).reshape(n, -1)
+                closer = t < best_t
+                best_t, best_id = jnp.where(closer, t, best_t), jnp.where(closer, g.reshape(n, -1), best_id)
+                continue
+            unit, angular, real, R, local_origin, size = near[geom_type]
+            meets = jnp.arccos(jnp.clip(taxis @ unit.T, -1.0, 1.0)) <= thalf[:, None] + angular[None]
+            meets &= real[None]
+            g_count = len(ids)
+            kk = min(int(k[geom_type]), g_count)
+            overflow |= jnp.sum(meets, -1) > kk
+            _, pick = jax.lax.top_k(jnp.where(meets, g_count - jnp.arange(g_count), 0), kk)  # the first kk that meet
+            picked = jnp.take_along_axis(meets, pick, -1)
+            d = jnp.einsum("tpj,tkji->tkpi", tdirs, R[pick])
+            t = _INTERSECT[geom_type](local_origin[pick].reshape(-1, 3), d.reshape(-1, tiles.pixels, 3), size[pick].reshape(-1, 3))
+            t = jnp.where(picked[..., None], t.reshape(n, kk, -1), jnp.inf)
+            k_best = jnp.argmin(t, 1)
+            t_min = jnp.min(t, 1)
+            closer = t_min < best_t
+            best_t = jnp.where(closer, t_min, best_t)
+            gid = jnp.asarray(ids, jnp.int32)[pick]
+            best_id = jnp.where(closer, jnp.take_along_axis(gid, k_best, 1), best_id)
+        return best_t, best_id, overflow
+
+    parts = (tile_dirs, axis, half_angle)
+    if chunks > 1 and n_tiles % chunks == 0:
+        split = lambda x: x.reshape(chunks, n_tiles // chunks, *x.shape[1:])
+        best_t, best_id, overflow = jax.lax.map(one_pass, tuple(split(x) for x in parts))
+        best_t, best_id, overflow = best_t.reshape(n_tiles, -1), best_id.reshape(n_tiles, -1), overflow.reshape(-1)
+    else:
+        best_t, best_id, overflow = one_pass(parts)
+    hit = jnp.isfinite(best_t) & ~overflow[:, None]
+    dist = jnp.where(hit, best_t, -1.0).reshape(-1)
+    geom = jnp.where(hit, best_id, -1).reshape(-1)
+    inverse = np.argsort(tiles.order)
+    return dist[inverse], geom[inverse], jnp.sum(overflow).astype(jnp.int32)

@@ -212,14 +212,14 @@ def test_pads_free_sees_a_known_obstacle_under_one_pad(dense_env):
     names = list(env.object_names)
     slot_object = np.array([names.index(n) for n in ("red_block", "green_box", "apple", "plum", "spoon")])
     poses = np.array([[0.0, 0.0, 0.0], [0.025 + 0.012 + 0.045, 0.0, 0.0], [-0.15, 0.1, 0.0], [-0.15, -0.1, 0.0], [0.1, -0.11, 0.0]])
-    arrange = jax.jit(env.arrange)
-    state = arrange(slot_object, poses)
-    check = jax.jit(lambda st, yaw: env.pads_free(st, ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
-    free, hit = check(state, 0.0)
+    # One program for the three questions (arranging and checking both run MJX's collision
+    # detection: compiled together, it is compiled once).
+    check = jax.jit(lambda p, yaw: env.pads_free(env.arrange(slot_object, p), ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
+    free, hit = check(poses, 0.0)
     assert not bool(free) and names[int(hit)] == "green_box"
-    free, hit = check(state, np.pi / 2)
+    free, hit = check(poses, np.pi / 2)
     assert bool(free) and int(hit) == -1
     # Without the box the same x grasp is free: it was the box, not the block or the table.
     away = poses.copy()
     away[1] = [0.1, 0.11, 0.0]
-    assert bool(check(arrange(slot_object, away), 0.0)[0])
+    assert bool(check(away, 0.0)[0])
