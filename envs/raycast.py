@@ -196,6 +196,7 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
     always tested); ``chunks``: the tiles are cast in that many sequential passes (memory
     at many worlds; it must divide the tile count, else one pass). -> (distance (R,), geom
     id (R,), overflowed tiles (int32 scalar)); the overflowed tiles' pixels are -1 / -1."""
+    geom_size, geom_xpos, geom_xmat, dirs = (jnp.asarray(x) for x in (geom_size, geom_xpos, geom_xmat, dirs))
     n_tiles = tiles.axis.shape[0]
     tile_dirs = dirs[tiles.order].reshape(n_tiles, tiles.pixels, 3)
     axis, half_angle = jnp.asarray(tiles.axis), jnp.asarray(tiles.half_angle)

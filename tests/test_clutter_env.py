@@ -79,17 +79,22 @@ def test_scenes_are_dense_settled_and_inside_the_workspace(dense_env, scenes):
 
 @pytest.mark.slow
 def test_slot_caster_gives_the_images_of_mjx_ray(dense_env, scenes):
-    """camera_caster="slots" (envs/raycast.py) against the default mjx.ray camera on the
-    settled scenes: the same segmentation, depth within 0.2 mm (float32 at grazing hits on
-    curved geoms; both are within 0.1 mm of C MuJoCo's double-precision mj_ray there)."""
-    slots = envs.make("ur5_clutter", object_set="exp2", num_objects=5, image_width=64, image_height=48, camera_caster="slots")
-    both = jax.jit(lambda s: (dense_env.observe(s), slots.observe(s)))
+    """camera_caster="slots" and "culled" (envs/raycast.py) against the default mjx.ray
+    camera on the settled scenes: the same segmentation (no culled tile overflowed), depth
+    within 0.2 mm (float32 at grazing hits on curved geoms; both are within 0.1 mm of C
+    MuJoCo's double-precision mj_ray there)."""
+    common = dict(object_set="exp2", num_objects=5, image_width=64, image_height=48)
+    slots = envs.make("ur5_clutter", camera_caster="slots", **common)
+    # 2-pixel tiles at 64 x 48 cover what 8-pixel tiles cover at the default 320 x 240.
+    culled = envs.make("ur5_clutter", camera_caster="culled", camera_tile=2, **common)
+    three = jax.jit(lambda s: (dense_env.observe(s), slots.observe(s), culled.observe(s)))
     seen = set()
     for name in ("a", "b", "exp1"):
-        (depth, seg), (depth2, seg2) = both(scenes[name])
+        (depth, seg), *others = three(scenes[name])
         seen |= set(np.unique(np.asarray(seg)).tolist())
-        np.testing.assert_array_equal(np.asarray(seg2), np.asarray(seg))
-        np.testing.assert_allclose(np.asarray(depth2), np.asarray(depth), atol=2e-4)
+        for depth2, seg2 in others:
+            np.testing.assert_array_equal(np.asarray(seg2), np.asarray(seg))
+            np.testing.assert_allclose(np.asarray(depth2), np.asarray(depth), atol=2e-4)
     assert seen == {0, 1, 2, 3, 4, 5}
 
 

@@ -73,3 +73,54 @@ def test_refuses_unsupported_geoms():
     model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom type="ellipsoid" size="0.1 0.2 0.3"/></worldbody></mujoco>')
     with pytest.raises(ValueError, match="ELLIPSOID"):
         raycast.candidates(model, [0])
+
+
+def image_directions(n=48):
+    g = np.linspace(-0.45, 0.45, n)
+    x, y = np.meshgrid(g, g)
+    return np.stack([x.ravel(), y.ravel(), -np.ones(x.size)], -1).astype(np.float32)
+
+
+@pytest.mark.parametrize("tile, chunks", [(8, 1), (4, 4)])
+def test_culled_matches_the_dense_caster(world, tile, chunks):
+    """With enough candidates per tile the culled caster is the dense one, pixel for pixel
+    (in one pass, and in passes over the tiles)."""
+    model, data = world
+    dirs = image_directions()
+    cands = raycast.candidates(model, np.arange(model.ngeom))
+    origin = jnp.asarray(ORIGIN, jnp.float32)
+    dense_d, dense_g = raycast.cast(cands, model.geom_size, data.geom_xpos, data.geom_xmat, origin, jnp.asarray(dirs))
+    tiles = raycast.make_tiles(dirs, 48, 48, tile)
+    k = {raycast.SPHERE: 4, raycast.CAPSULE: 4, raycast.BOX: 8}
+    culled = jax.jit(lambda size, pos, mat: raycast.cast_culled(cands, size, pos, mat, origin, jnp.asarray(dirs), tiles, k, chunks))
+    dist, gid, overflowed = culled(model.geom_size, data.geom_xpos, data.geom_xmat)
+    assert int(overflowed) == 0
+    np.testing.assert_array_equal(np.asarray(gid), np.asarray(dense_g))
+    # float32 rounding in another order (grazing hits on curved geoms: up to ~1e-5 m)
+    np.testing.assert_allclose(np.asarray(dist), np.asarray(dense_d), atol=5e-5)
+
+
+def test_culled_overflow_gives_holes_not_wrong_pixels(world):
+    """One candidate per type and 8-pixel tiles: the tiles that meet more geoms of a type
+    come back as holes (-1), counted; every other pixel is the dense caster's."""
+    model, data = world
+    dirs = image_directions()
+    cands = raycast.candidates(model, np.arange(model.ngeom))
+    origin = jnp.asarray(ORIGIN, jnp.float32)
+    dense_d, dense_g = (np.asarray(x) for x in raycast.cast(cands, model.geom_size, data.geom_xpos, data.geom_xmat, origin,
+                                                            jnp.asarray(dirs)))
+    tiles = raycast.make_tiles(dirs, 48, 48, 8)
+    k = {raycast.SPHERE: 1, raycast.CAPSULE: 1, raycast.BOX: 1}
+    culled = jax.jit(lambda size, pos, mat: raycast.cast_culled(cands, size, pos, mat, origin, jnp.asarray(dirs), tiles, k))
+    dist, gid, overflowed = (np.asarray(x) for x in culled(model.geom_size, data.geom_xpos, data.geom_xmat))
+    holes = (gid == -1) & (dense_g != -1)
+    assert int(overflowed) >= 1 and holes.sum() == 64 * int(overflowed)
+    assert np.all(dist[holes] == -1.0)
+    kept = ~holes
+    np.testing.assert_array_equal(gid[kept], dense_g[kept])
+    np.testing.assert_allclose(dist[kept], dense_d[kept], atol=5e-5)
+
+
+def test_tiles_must_divide_the_image():
+    with pytest.raises(ValueError, match="must divide"):
+        raycast.make_tiles(image_directions(), 48, 48, 5)
