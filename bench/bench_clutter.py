@@ -91,6 +91,7 @@ def build(variant, a):
     env overrides on top of the command line's."""
     object_set = a.object_set if a.object_set in objects.OBJECT_SETS else a.object_set.split(",")
     overrides = config_overrides([f"physics.{kv}" for kv in a.physics] + a.config + variant)
+    overrides.setdefault("physics_impl", "jax")  # rows name their implementation: never "auto" here
     if overrides.get("physics_impl") == "warp":  # e.g. --config physics_impl=warp
         if len(a.worlds) != 1:
             raise SystemExit("physics_impl=warp sizes its contact pool for one world count: give one --worlds")

@@ -80,13 +80,16 @@ def default_config() -> ml_collections.ConfigDict:
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
     c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
-    # MJX implementation: "jax" (the default: any backend) or "warp" (MJX's Warp
-    # implementation, for NVIDIA GPUs; needs `pip install -e '.[warp]'`; envs/README.md).
+    # MJX implementation: "jax" (any backend), "warp" (MJX's Warp implementation, for NVIDIA
+    # GPUs; needs `pip install -e '.[warp]'`; envs/README.md) or "auto" (the default: "warp"
+    # where JAX runs on a GPU, warp-lang and mujoco_warp import and warp_worlds is set, as
+    # the evaluation sets it; else "jax". The env's config then holds the choice, and
+    # evaluation summaries record it).
     # Warp pools the contacts of all worlds of a vmapped call in one list, so it must know
     # how many worlds each call vmaps over (warp_worlds) and how many contacts a world may
     # have (warp_contacts_per_world: contacts beyond the pool are dropped); warp_njmax caps
     # the constraint rows of a world (the JAX model has 201).
-    c.physics_impl = "jax"
+    c.physics_impl = "auto"
     c.warp_worlds = 0
     c.warp_contacts_per_world = 96
     c.warp_njmax = 256
@@ -120,11 +123,42 @@ class StepInfo:
     pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
 
 
+PHYSICS_IMPLS = ("auto", "jax", "warp")
+
+
+def warp_available() -> bool:
+    """Whether MJX's Warp implementation can be imported (warp-lang and mujoco_warp)."""
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in ("warp", "mujoco_warp"))
+
+
+def resolve_physics_impl(requested: str, backend: str | None = None, warp: bool | None = None) -> str:
+    """"auto" -> "warp" on a GPU backend with Warp importable, else "jax"; "jax" and "warp"
+    as given. ``backend`` (default ``jax.default_backend()``) and ``warp`` (default
+    :func:`warp_available`) are for tests."""
+    if requested not in PHYSICS_IMPLS:
+        raise ValueError(f"physics_impl must be one of {PHYSICS_IMPLS}, got {requested!r}")
+    if requested != "auto":
+        return requested
+    backend = jax.default_backend() if backend is None else backend
+    if backend != "gpu":
+        return "jax"
+    return "warp" if (warp_available() if warp is None else warp) else "jax"
+
+
 class ClutterEnv:
     """See the module docstring. Construct with :func:`envs.make`."""
 
     def __init__(self, config: ml_collections.ConfigDict):
         c = config
+        impl = resolve_physics_impl(c.physics_impl)
+        if impl == "warp" and c.physics_impl == "auto" and int(c.warp_worlds) < 1:
+            impl = "jax"  # Warp needs the vmapped world count (warp_worlds); the evaluation sets it
+        if impl != c.physics_impl:
+            c.physics_impl = impl
+            if impl == "warp":
+                print("physics_impl=auto: MJX-Warp (a GPU with warp-lang and mujoco_warp)")
         self.config = c
         self.object_names = objects.resolve_object_set(
             c.object_set if isinstance(c.object_set, str) else tuple(c.object_set)
@@ -216,8 +250,6 @@ class ClutterEnv:
             raise ValueError("image_width and image_height must be >= 8")
         if not 0 <= c.depth_hole_fraction < 1 or c.depth_noise_std_m < 0:
             raise ValueError("depth_hole_fraction must be in [0, 1) and depth_noise_std_m >= 0")
-        if c.physics_impl not in ("jax", "warp"):
-            raise ValueError(f"physics_impl must be 'jax' or 'warp', got {c.physics_impl!r}")
         if c.physics_impl == "warp" and (int(c.warp_worlds) < 1 or int(c.warp_contacts_per_world) < 1):
             raise ValueError(
                 "physics_impl='warp' needs warp_worlds >= 1 (the number of worlds each vmapped call "

@@ -84,7 +84,8 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
     overrides = dict(config.env.to_dict()) if hasattr(config.env, "to_dict") else dict(config.env)
     overrides = _merged(overrides, dict(setting or {}))
     overrides["object_set"] = _union_object_set(config.experiments)
-    if overrides.get("physics_impl") == "warp" and not overrides.get("warp_worlds"):
+    overrides["physics_impl"] = clutter.resolve_physics_impl(overrides.get("physics_impl", clutter.default_config().physics_impl))
+    if overrides["physics_impl"] == "warp" and not overrides.get("warp_worlds"):
         # Warp's contact pool is sized for the worlds one vmap holds (see make_runner).
         overrides["warp_worlds"] = int(config.vmap_worlds) or int(config.worlds_per_device)
     return clutter.make(**overrides)
@@ -326,6 +327,7 @@ def run(config, progress_bar=True) -> dict:
     wall = time.perf_counter() - t0
     result = dict(summaries[0]) if len(summaries) == 1 else {"protocol": config.protocol, "settings": summaries}
     result.update(
+        physics_impl=env.config.physics_impl,  # "auto" resolved: the implementation that ran
         wall_s=wall,
         trials=len(all_rows),
         trials_per_s=len(all_rows) / wall,
@@ -354,7 +356,7 @@ def _write_outputs(config, env, result, summaries, rows):
     t = summaries[-1]["timings"]
     md.append(
         f"{result['trials']} trials in {result['wall_s']:.1f} s ({result['trials_per_s']:.1f} trials/s, compilation "
-        f"included) on {result['devices']} x {result['device_kind']}: compiling {t['compile_s']:.1f} s, on the devices "
+        f"included) on {result['devices']} x {result['device_kind']} (MJX-{dict(jax='JAX', warp='Warp')[result['physics_impl']]}): compiling {t['compile_s']:.1f} s, on the devices "
         f"{t['device_s']:.1f} s, gathering {t['gather_s']:.1f} s, trial rows {t['rows_s']:.1f} s."
     )
     with open(os.path.join(w, "summary.md"), "w") as f:

@@ -135,3 +135,16 @@ def test_the_planner_plans_for_the_simulated_gripper(env):
         assert getattr(planner.PlannerConfig(), field) == value, field
         assert getattr(env.planner_config(), field) == value, field
     assert env.planner_config(gripper_stroke_m=0.05).gripper_stroke_m == 0.05
+
+
+def test_auto_physics_picks_warp_only_on_a_gpu_with_warp():
+    from envs import clutter
+
+    assert clutter.default_config().physics_impl == "auto"
+    assert clutter.resolve_physics_impl("auto", backend="cpu", warp=True) == "jax"
+    assert clutter.resolve_physics_impl("auto", backend="gpu", warp=False) == "jax"
+    assert clutter.resolve_physics_impl("auto", backend="gpu", warp=True) == "warp"
+    assert clutter.resolve_physics_impl("warp", backend="cpu", warp=False) == "warp"  # as asked: its own errors
+    assert clutter.resolve_physics_impl("auto") == "jax"  # the CI and this machine: CPU
+    with pytest.raises(ValueError, match="physics_impl must be one of"):
+        clutter.resolve_physics_impl("mujoco")
