@@ -10,6 +10,9 @@ from ml_collections import config_flags
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "evaluation config (configs/eval_*.py)", lock_config=True)
 _DISTRIBUTED = flags.DEFINE_bool("distributed", False, "call jax.distributed.initialize() first (multi-host)")
+_COORDINATOR = flags.DEFINE_string("coordinator_address", None, "with --distributed off Slurm/Open MPI: host:port of process 0")
+_NUM_PROCESSES = flags.DEFINE_integer("num_processes", None, "with --distributed off Slurm/Open MPI: how many processes")
+_PROCESS_ID = flags.DEFINE_integer("process_id", None, "with --distributed off Slurm/Open MPI: this process, 0-based")
 _CACHE = flags.DEFINE_string(
     "compilation_cache", None, "folder of JAX's persistent compilation cache ('' = off; default: idt_jax.compile_cache.DEFAULT_DIR)"
 )
@@ -28,10 +31,12 @@ def main(argv):
 
     compile_cache.enable(compile_cache.DEFAULT_DIR if _CACHE.value is None else _CACHE.value)
     if _DISTRIBUTED.value:
-        jax.distributed.initialize()
+        # Slurm and Open MPI give every argument; on a plain cluster each host passes them.
+        jax.distributed.initialize(coordinator_address=_COORDINATOR.value, num_processes=_NUM_PROCESSES.value,
+                                   process_id=_PROCESS_ID.value)
     from envs import evaluation
 
-    result = evaluation.run(config)
+    evaluation.run(config)
     if jax.process_index() == 0:
         print(open(f"{config.workdir}/summary.md").read())
         print(f"wrote {config.workdir}/summary.json, trials.jsonl, summary.md, success.png")
