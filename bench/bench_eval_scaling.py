@@ -74,8 +74,8 @@ def main():
     ap.add_argument("--config", default=os.path.join(ROOT, "configs", "eval_paper.py"))
     ap.add_argument("--platform", choices=("gpu", "cpu"), default="gpu")
     ap.add_argument("--out", default="")
-    ap.add_argument("extra", nargs="*", help="more eval.py flags, e.g. --config.env.ray_chunks=16")
-    a = ap.parse_args()
+    a, extra = ap.parse_known_args()  # the rest goes to eval.py, e.g. --config.env.ray_chunks=16
+    a.extra = extra
     if a.devices[0] != 1:
         a.devices = [1] + a.devices
     rows = []
@@ -107,7 +107,7 @@ def main():
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['mode']} | {r['devices']} | {r['scenes']} | {r['trials']} | {r['compile_s']:.1f} | {r['run_s']:.1f} | "
-              f"{r['trials_per_s']:.0f} | {r['efficiency']:.2f} | {r['first_attempts_identical']} | {100 * r['later_attempts_differing']:.1f}% |")
+              f"{r['trials_per_s']:.1f} | {r['efficiency']:.2f} | {r['first_attempts_identical']} | {100 * r['later_attempts_differing']:.1f}% |")
 
 
 if __name__ == "__main__":
