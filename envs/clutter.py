@@ -36,7 +36,7 @@ from flax import struct
 from mujoco import mjx
 
 from envs import grasp_execution as ge
-from envs import gripper, objects, placement, raycast, scene
+from envs import gripper, objects, placement, raycast, scene, sensing
 from idt_jax import camera as camera_lib
 from idt_jax import planner as planner_lib
 from idt_jax.numerics import full_precision
@@ -77,6 +77,10 @@ def default_config() -> ml_collections.ConfigDict:
     c.camera_tile = 8
     c.depth_noise_std_m = 0.0
     c.depth_hole_fraction = 0.0
+    # A RealSense-like stereo depth model (envs/sensing.py: axial noise ~ z^2, the second
+    # imager's shadow, edge dropout, 1 mm quantisation; D435 defaults), applied when
+    # observe() gets a key and depth_model.enabled is set.
+    c.depth_model = ml_collections.ConfigDict(dataclasses.asdict(sensing.DepthModel()))
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
     c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
@@ -167,6 +171,7 @@ class ClutterEnv:
         specs = [objects.OBJECTS[n] for n in self.object_names]
         physics = scene.PhysicsOptions(**c.physics.to_dict())
         self.schedule = ge.GraspSchedule(**c.schedule.to_dict())
+        self.depth_model = sensing.DepthModel(**c.depth_model.to_dict())
         n_slots = int(c.num_objects)
         slotted = [objects.slotted(s) for s in specs]
         # The template model: slot i holds object i (mod the set) until a world says otherwise.
@@ -437,7 +442,8 @@ class ClutterEnv:
     def observe(self, state: State, key=None):
         """-> depth (H, W) float32 metres along the optical axis (0 = no return), and
         segmentation (H, W) int32 slot ids (0 = table). ``key`` draws the optional depth
-        noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``)."""
+        noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``) and, with
+        ``depth_model.enabled``, the stereo camera model (envs/sensing.py)."""
         k, c = self.intrinsics, self.config
         dist, geom = self._cast(state, self._rays, int(c.ray_chunks))
         depth = jnp.where(dist >= 0, dist, 0.0).reshape(k.height, k.width)
@@ -446,6 +452,8 @@ class ClutterEnv:
             kn, kh = jax.random.split(key)
             depth = depth + c.depth_noise_std_m * jax.random.normal(kn, depth.shape)
             depth = jnp.where(jax.random.uniform(kh, depth.shape) < c.depth_hole_fraction, 0.0, depth)
+        if key is not None and self.depth_model.enabled:
+            depth = sensing.realsense_depth(depth, jax.random.fold_in(key, 1), float(k.fx), self.depth_model)
         return depth.astype(jnp.float32), seg
 
     @full_precision

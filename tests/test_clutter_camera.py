@@ -148,3 +148,25 @@ def test_auto_physics_picks_warp_only_on_a_gpu_with_warp():
     assert clutter.resolve_physics_impl("auto") == "jax"  # the CI and this machine: CPU
     with pytest.raises(ValueError, match="physics_impl must be one of"):
         clutter.resolve_physics_impl("mujoco")
+
+
+@pytest.mark.slow
+def test_depth_model_in_the_camera(env, observe):
+    """depth_model on: the same exact image without a key (the model is only drawn with
+    one), and with a key the table's noise at the stereo RMS."""
+    stereo = envs.make("ur5_clutter", object_set=["red_block", "board_eraser"], num_objects=2, image_width=64,
+                       image_height=48, depth_model={"enabled": True, "edge_dropout": 0.0})
+    state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
+    exact, seg = observe(state)
+    again, _ = jax.jit(stereo.observe)(state)
+    np.testing.assert_array_equal(np.asarray(again), np.asarray(exact))
+    noisy, _ = jax.jit(stereo.observe)(state, jax.random.PRNGKey(3))
+    exact, noisy, seg = np.asarray(exact), np.asarray(noisy), np.asarray(seg)
+    k, h = stereo.intrinsics, stereo.config.camera_height_m
+    table = (seg == 0) & (noisy > 0)
+    want = h * h * 0.08 / (k.fx * 0.05)
+    assert abs(np.std(noisy[table] - exact[table]) / want - 1) < 0.3
+    # No shadow at this resolution: the 5 cm block's disparity step, f B (1/0.60 - 1/0.65) =
+    # 0.4 px, is under a pixel (tests/test_sensing.py has one at 320 x 240), so no holes.
+    assert k.fx * 0.05 * (1 / (h - 0.05) - 1 / h) < 1
+    assert np.all(noisy[exact > 0] > 0)

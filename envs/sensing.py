@@ -1,0 +1,109 @@
+"""A RealSense-like (active stereo, Intel D4xx) depth model for the clutter env's camera.
+
+A stereo camera measures disparity ``d = f * B / z`` (focal length ``f`` in pixels,
+baseline ``B``); its errors follow from that:
+
+- **Axial noise** grows with distance squared: a disparity error of ``subpixel`` pixels
+  (RMS) is a depth error of ``z^2 * subpixel / (f * B)``. Intel's tuning guide for the D400
+  series (Grunnet-Jepsen, Sweetser, Woodfill, "Best-Known-Methods for Tuning Intel
+  RealSense D400 Depth Cameras for Best Performance", 2018) gives this formula and a
+  typical ``subpixel`` of 0.08 (0.05-0.1); the D435's baseline is 50 mm.
+- **Shadow**: the second imager sits ``B`` to the side, so it cannot see the table next to
+  a tall object on that side; those pixels have no match and read 0. A pixel at depth ``z``
+  is shadowed when a nearer pixel ``k`` columns towards the second imager has a disparity at
+  least ``k`` larger (``f B (1 / z_near - 1 / z) >= k``): the standard stereo occlusion test.
+- **Edge dropout**: matching fails on depth discontinuities; pixels next to a jump larger
+  than ``edge_jump_m`` drop out with probability ``edge_dropout``.
+- **Quantisation**: depth is reported in units of ``quantum_m`` (the D435 default 1 mm).
+
+``realsense_depth`` applies them in that order to a ray-cast depth image (0 = no return
+stays 0). Everything is a jnp function of the image and a key, so it runs inside the
+jitted ``observe``; ``DepthModel()`` defaults are the D435 values above, and the env uses
+the model only when ``depth_model.enabled`` is set (off, its images are the ray caster's
+bit for bit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+
+@dataclasses.dataclass(frozen=True)
+class DepthModel:
+    """Parameters of :func:`realsense_depth` (lengths in metres, angles none).
+
+    Attributes:
+      enabled: use the model in the env's ``observe``.
+      subpixel: RMS disparity error, pixels (D400 tuning guide: 0.08 typical).
+      baseline_m: stereo baseline (D435: 0.050).
+      shadow: model the second imager's occlusion shadow (towards +u).
+      max_shadow_px: the widest shadow searched, pixels (a static loop bound).
+      edge_jump_m: a neighbour this much nearer or farther makes a pixel an edge pixel.
+      edge_dropout: probability an edge pixel reads 0.
+      quantum_m: reported depth unit (D435 default 0.001); 0 = not quantised.
+    """
+
+    enabled: bool = False
+    subpixel: float = 0.08
+    baseline_m: float = 0.050
+    shadow: bool = True
+    max_shadow_px: int = 12
+    edge_jump_m: float = 0.01
+    edge_dropout: float = 0.5
+    quantum_m: float = 0.001
+
+    def __post_init__(self):
+        if not (self.subpixel >= 0 and self.baseline_m > 0 and self.edge_jump_m > 0 and self.quantum_m >= 0):
+            raise ValueError("depth_model: subpixel and quantum_m must be >= 0, baseline_m and edge_jump_m > 0")
+        if not 0 <= self.edge_dropout <= 1:
+            raise ValueError(f"depth_model.edge_dropout must be in [0, 1], got {self.edge_dropout!r}")
+        if int(self.max_shadow_px) < 1:
+            raise ValueError(f"depth_model.max_shadow_px must be >= 1, got {self.max_shadow_px!r}")
+
+
+def axial_noise_std(z, focal_px: float, model: DepthModel):
+    """RMS depth error at depth ``z`` (metres): z^2 * subpixel / (f * B)."""
+    return z * z * model.subpixel / (focal_px * model.baseline_m)
+
+
+def shadow_mask(depth, focal_px: float, model: DepthModel):
+    """(H, W) bool: pixels the second imager (``baseline_m`` towards +u) cannot see."""
+    valid = depth > 0
+    inv = jnp.where(valid, 1.0 / jnp.where(valid, depth, 1.0), 0.0)
+    shadowed = jnp.zeros(depth.shape, bool)
+    width = depth.shape[1]
+    for k in range(1, int(model.max_shadow_px) + 1):
+        if k >= width:
+            break
+        near = jnp.pad(inv[:, k:], ((0, 0), (0, k)))  # the pixel k columns towards +u
+        shadowed |= valid & (focal_px * model.baseline_m * (near - inv) >= k)
+    return shadowed
+
+
+def edge_mask(depth, model: DepthModel):
+    """(H, W) bool: pixels with a 4-neighbour more than ``edge_jump_m`` away in depth."""
+    p = jnp.pad(depth, 1, mode="edge")
+    centre = p[1:-1, 1:-1]
+    jumps = [jnp.abs(centre - p[1:-1, :-2]), jnp.abs(centre - p[1:-1, 2:]), jnp.abs(centre - p[:-2, 1:-1]),
+             jnp.abs(centre - p[2:, 1:-1])]
+    return (depth > 0) & (jnp.max(jnp.stack(jumps), 0) > model.edge_jump_m)
+
+
+def realsense_depth(depth, key, focal_px: float, model: DepthModel = DepthModel()):
+    """A ray-cast depth image (H, W) metres (0 = no return) -> what a D4xx would report:
+    shadowed and dropped edge pixels 0, the rest with axial noise, quantised."""
+    k_edge, k_noise = jax.random.split(key)
+    out = depth
+    holes = depth <= 0
+    if model.shadow:
+        holes |= shadow_mask(depth, focal_px, model)
+    if model.edge_dropout > 0:
+        holes |= edge_mask(depth, model) & (jax.random.uniform(k_edge, depth.shape) < model.edge_dropout)
+    if model.subpixel > 0:
+        out = out + axial_noise_std(depth, focal_px, model) * jax.random.normal(k_noise, depth.shape)
+    if model.quantum_m > 0:
+        out = jnp.round(out / model.quantum_m) * model.quantum_m
+    return jnp.where(holes, 0.0, out).astype(depth.dtype)
