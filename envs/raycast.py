@@ -112,6 +112,27 @@ def _box(o, d, size):
 _INTERSECT = {PLANE: _plane, SPHERE: _sphere, CAPSULE: _capsule, BOX: _box}
 
 
+def _frames(geom_xmat, geom_xpos, ids, origin):
+    """Rotations (G, 3, 3) of the geoms ``ids`` and the ray origin in each one's frame (G, 3)."""
+    R = geom_xmat[ids].reshape(-1, 3, 3)
+    return R, jnp.einsum("gji,gj->gi", R, origin - geom_xpos[ids])  # R^T (origin - pos)
+
+
+def _keep_nearer(best_t, best_id, t, geom):
+    """The running nearest hit per ray, updated where ``t`` is nearer."""
+    closer = t < best_t
+    return jnp.where(closer, t, best_t), jnp.where(closer, geom, best_id)
+
+
+def _nearest_of_type(geom_type, ids, geom_size, geom_xpos, geom_xmat, origin, dirs):
+    """Rays ``dirs`` (R, 3) against the geoms ``ids``, all of ``geom_type`` -> (nearest t
+    (R,), +inf where none is hit; its geom id (R,) int32)."""
+    R, o = _frames(geom_xmat, geom_xpos, ids, origin)
+    d = jnp.einsum("rj,gji->gri", dirs, R)  # R^T dir, for every ray
+    t = _INTERSECT[geom_type](o, d, geom_size[ids])  # (G, R)
+    return jnp.min(t, 0), jnp.asarray(ids, jnp.int32)[jnp.argmin(t, 0)]
+
+
 def cast(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs):
     """Rays from ``origin`` (3,) along ``dirs`` (R, 3) against the candidate geoms ->
     (distance (R,) in units of each direction's length, -1 for no hit; geom id (R,) int32,
@@ -121,15 +142,8 @@ def cast(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs):
     best_t = jnp.full(dirs.shape[:1], jnp.inf, dirs.dtype)
     best_id = jnp.full(dirs.shape[:1], -1, jnp.int32)
     for geom_type, ids in cands.ids.items():
-        R = geom_xmat[ids].reshape(-1, 3, 3)
-        o = jnp.einsum("gji,gj->gi", R, origin[None] - geom_xpos[ids])  # R^T (origin - pos)
-        d = jnp.einsum("rj,gji->gri", dirs, R)  # R^T dir, for every ray
-        t = _INTERSECT[geom_type](o, d, geom_size[ids])  # (G, R)
-        k = jnp.argmin(t, 0)
-        t_min = jnp.min(t, 0)
-        closer = t_min < best_t
-        best_t = jnp.where(closer, t_min, best_t)
-        best_id = jnp.where(closer, jnp.asarray(ids, jnp.int32)[k], best_id)
+        nearest = _nearest_of_type(geom_type, ids, geom_size, geom_xpos, geom_xmat, origin, dirs)
+        best_t, best_id = _keep_nearer(best_t, best_id, *nearest)
     hit = jnp.isfinite(best_t)
     return jnp.where(hit, best_t, -1.0), jnp.where(hit, best_id, -1)
 
@@ -211,8 +225,7 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
         radius = _bounding_radius(geom_type, size)
         angular = jnp.where(dist > radius, jnp.arcsin(jnp.clip(radius / jnp.maximum(dist, 1e-9), 0.0, 1.0)), jnp.pi)
         unit = to_centre / jnp.maximum(dist, 1e-9)[:, None]
-        R = geom_xmat[ids].reshape(-1, 3, 3)
-        local_origin = jnp.einsum("gji,gj->gi", R, origin - geom_xpos[ids])
+        R, local_origin = _frames(geom_xmat, geom_xpos, ids, origin)
         near[geom_type] = (unit, angular, ~_spare(geom_type, size), R, local_origin, size)
 
     def one_pass(part):
@@ -223,10 +236,8 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
         overflow = jnp.zeros(n, bool)
         for geom_type, ids in cands.ids.items():
             if geom_type == PLANE:  # the table: every ray
-                t, g = cast(Candidates({PLANE: ids}), geom_size, geom_xpos, geom_xmat, origin, tdirs.reshape(-1, 3))
-                t = jnp.where(g >= 0, t, jnp.inf).reshape(n, -1)
-                closer = t < best_t
-                best_t, best_id = jnp.where(closer, t, best_t), jnp.where(closer, g.reshape(n, -1), best_id)
+                t, g = _nearest_of_type(PLANE, ids, geom_size, geom_xpos, geom_xmat, origin, tdirs.reshape(-1, 3))
+                best_t, best_id = _keep_nearer(best_t, best_id, t.reshape(n, -1), g.reshape(n, -1))
                 continue
             unit, angular, real, R, local_origin, size = near[geom_type]
             meets = jnp.arccos(jnp.clip(taxis @ unit.T, -1.0, 1.0)) <= thalf[:, None] + angular[None]
@@ -239,12 +250,8 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
             d = jnp.einsum("tpj,tkji->tkpi", tdirs, R[pick])
             t = _INTERSECT[geom_type](local_origin[pick].reshape(-1, 3), d.reshape(-1, tiles.pixels, 3), size[pick].reshape(-1, 3))
             t = jnp.where(picked[..., None], t.reshape(n, kk, -1), jnp.inf)
-            k_best = jnp.argmin(t, 1)
-            t_min = jnp.min(t, 1)
-            closer = t_min < best_t
-            best_t = jnp.where(closer, t_min, best_t)
-            gid = jnp.asarray(ids, jnp.int32)[pick]
-            best_id = jnp.where(closer, jnp.take_along_axis(gid, k_best, 1), best_id)
+            gid = jnp.take_along_axis(jnp.asarray(ids, jnp.int32)[pick], jnp.argmin(t, 1), 1)
+            best_t, best_id = _keep_nearer(best_t, best_id, jnp.min(t, 1), gid)
         return best_t, best_id, overflow
 
     parts = (tile_dirs, axis, half_angle)
