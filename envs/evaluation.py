@@ -24,6 +24,7 @@ process 0 writes the outputs.
 from __future__ import annotations
 
 import importlib
+import itertools
 import json
 import os
 import time
@@ -36,6 +37,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from envs import clutter, objects, protocols, report
+from envs import grasp_execution as ge
 from idt_jax import planner
 from idt_jax import policies as policies_lib
 
@@ -117,7 +119,7 @@ def make_runner(env: clutter.ClutterEnv, config):
     worlds = P("worlds")
     sharded = jax.shard_map(local, mesh=mesh, in_specs=(worlds, worlds, worlds, P()), out_specs=worlds, check_vma=False)
     run = jax.jit(sharded)
-    key_sharding = NamedSharding(mesh, P("worlds"))
+    world_sharding = NamedSharding(mesh, worlds)
     compiled = []
     # Seconds spent compiling (ahead of time, once), on the devices, and gathering results.
     timings = {"compile_s": 0.0, "device_s": 0.0, "gather_s": 0.0, "calls": 0}
@@ -125,8 +127,8 @@ def make_runner(env: clutter.ClutterEnv, config):
     def put(x):
         x = np.asarray(x)
         if jax.process_count() > 1:
-            return jax.make_array_from_process_local_data(key_sharding, x)
-        return jax.device_put(x, key_sharding)
+            return jax.make_array_from_process_local_data(world_sharding, x)
+        return jax.device_put(x, world_sharding)
 
     def run_chunk(keys, method_index, object_mask, arm):
         args = (put(keys), put(np.asarray(method_index, np.int32)), put(np.asarray(object_mask, bool)), arm)
@@ -215,13 +217,12 @@ def _commanded(reason, counted) -> bool:
 
 
 _RUNNERS: dict = {}
-ARM_FIELDS = ("stop", "stop_force_n", "stop_penetration_m")  # GraspSchedule's arm model
 
 
 def _without_arm(env_config) -> str:
     """The env config as JSON with the arm model's fields left out (they are runtime data)."""
     c = json.loads(env_config.to_json())
-    for name in ARM_FIELDS:
+    for name in ge.ARM_FIELDS:
         c["schedule"].pop(name, None)
     return json.dumps(c, sort_keys=True)
 
@@ -230,7 +231,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     """Runs every experiment x method of one setting -> (env, trial rows, scenes/s, timings:
     seconds compiling, on the devices, gathering results and building trial rows).
 
-    ``cache`` (a dict; default: this module's) reuses the env and compiled runner of an
+    ``cache`` (a dict; default: this module's) reuses the compiled runner of an
     earlier setting or run that resolves to the same env and runner config, so a process
     compiles each distinct setting once. The arm model (``schedule.stop`` and its limits)
     is an argument of the compiled runner, not part of it: settings that differ only there
@@ -246,11 +247,9 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         int(config.vmap_worlds),
         jax.device_count(),
     )
-    if signature in cache:
-        _, run_chunk = cache[signature]
-    else:
-        run_chunk = make_runner(env, config)
-        cache[signature] = (env, run_chunk)
+    if signature not in cache:
+        cache[signature] = make_runner(env, config)
+    run_chunk = cache[signature]
     n_dev = jax.device_count()
     scenes = int(config.scenes)
     # Every (experiment, method, scene) is one world; a call holds worlds_per_device worlds
@@ -271,16 +270,13 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         episode = run_chunk(keys, methods, object_masks, arm)
         t_host = time.perf_counter()
         i = 0
-        while i < len(items):  # one run of consecutive worlds of one cell at a time
-            c, first = items[i]
-            j = i
-            while j < len(items) and items[j][0] == c:
-                j += 1
+        for c, run in itertools.groupby(items, key=lambda item: item[0]):  # consecutive worlds of one cell
+            n = len(list(run))
             _, exp, _, method = cells[c]
-            part = jax.tree_util.tree_map(lambda x, i=i, j=j: x[i:j], episode)
-            rows += trial_rows(part, env, experiment=exp, method=method, first_scene=first, seed=config.seed,
+            part = jax.tree_util.tree_map(lambda x, i=i, n=n: x[i : i + n], episode)
+            rows += trial_rows(part, env, experiment=exp, method=method, first_scene=items[i][1], seed=config.seed,
                                setting_index=setting_index)
-            i = j
+            i += n
         host_s += time.perf_counter() - t_host
         scenes_done += len(items)
         if progress is not None:

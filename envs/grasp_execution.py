@@ -99,6 +99,11 @@ class GraspSchedule:
         return tuple(float(e) for e in ends)
 
 
+# The GraspSchedule fields that make its arm model (``GraspSchedule.arm``): data of a
+# compiled attempt, not part of the program.
+ARM_FIELDS = ("stop", "stop_force_n", "stop_penetration_m")
+
+
 @struct.dataclass
 class ArmModel:
     """The descent's stop (module docstring) as arrays, so that one compiled attempt serves
