@@ -8,14 +8,14 @@ Writes ``trials.jsonl``, ``summary.json``, ``summary.md``, ``success.png`` and
 from absl import app, flags, logging
 from ml_collections import config_flags
 
+from idt_jax import compile_cache
+
 _CONFIG = config_flags.DEFINE_config_file("config", None, "evaluation config (configs/eval_*.py)", lock_config=True)
 _DISTRIBUTED = flags.DEFINE_bool("distributed", False, "call jax.distributed.initialize() first (multi-host)")
 _COORDINATOR = flags.DEFINE_string("coordinator_address", None, "with --distributed off Slurm/Open MPI: host:port of process 0")
 _NUM_PROCESSES = flags.DEFINE_integer("num_processes", None, "with --distributed off Slurm/Open MPI: how many processes")
 _PROCESS_ID = flags.DEFINE_integer("process_id", None, "with --distributed off Slurm/Open MPI: this process, 0-based")
-_CACHE = flags.DEFINE_string(
-    "compilation_cache", None, "folder of JAX's persistent compilation cache ('' = off; default: idt_jax.compile_cache.DEFAULT_DIR)"
-)
+_CACHE = compile_cache.define_flag()
 
 
 def main(argv):
@@ -27,9 +27,7 @@ def main(argv):
         raise app.UsageError("--config is required, e.g. --config configs/eval_quick.py")
     import jax
 
-    from idt_jax import compile_cache
-
-    compile_cache.enable(compile_cache.DEFAULT_DIR if _CACHE.value is None else _CACHE.value)
+    compile_cache.enable(_CACHE.value)
     if _DISTRIBUTED.value:
         # Slurm and Open MPI give every argument; on a plain cluster each host passes them.
         jax.distributed.initialize(coordinator_address=_COORDINATOR.value, num_processes=_NUM_PROCESSES.value,

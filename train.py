@@ -4,22 +4,22 @@ Prints a progress bar, writes metrics, checkpoints and the final model to
 ``config.workdir``; the last line printed is ``exhaustive_accuracy=<float>``.
 """
 
-from absl import app, flags, logging
+from absl import app, logging
 from ml_collections import config_flags
 
+from idt_jax import compile_cache
+
 _CONFIG = config_flags.DEFINE_config_file("config", None, "training config file (configs/*.py)", lock_config=True)
-_CACHE = flags.DEFINE_string(
-    "compilation_cache", None, "folder of JAX's persistent compilation cache ('' = off; default: idt_jax.compile_cache.DEFAULT_DIR)"
-)
+_CACHE = compile_cache.define_flag()
 
 
 def main(argv):
     logging.set_verbosity(logging.WARNING)  # orbax logs every checkpoint step at INFO
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments: {argv[1:]}")
-    from idt_jax import compile_cache, training
+    from idt_jax import training
 
-    compile_cache.enable(compile_cache.DEFAULT_DIR if _CACHE.value is None else _CACHE.value)
+    compile_cache.enable(_CACHE.value)
     config = _CONFIG.value
     if config is None:
         raise app.UsageError("--config is required, e.g. --config configs/quick.py")

@@ -45,6 +45,7 @@ ENV_REASONS = ge.REASONS + ("invalid_grasp", "no_target", "physics_error")
 # What a ``blocked`` attempt's protective stop pressed into (StepInfo.blocked_by).
 BLOCKED_BY = ("none", "table", "target", "other_object", "robot")
 CAMERA_CASTERS = ("mjx", "slots", "culled")
+CAMERA_GEOM_GROUPS = (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)  # what the camera sees: not the robot
 INVALID_GRASP, NO_TARGET, PHYSICS_ERROR = len(ge.REASONS), len(ge.REASONS) + 1, len(ge.REASONS) + 2
 
 
@@ -202,7 +203,8 @@ class ClutterEnv:
         d0 = ge.place_arm(d0, self.handles, self.q_home, gripper.STROKE_M / 2)
         self._d0 = scene.hold_parked(d0, self.handles, self._weights[template_objects], np.ones(n_slots, bool))
         self._rays = self._camera_rays()
-        seen = np.isin(np.asarray(self.model.geom_group), (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP))
+        self._ray_geomgroup = tuple(int(g in CAMERA_GEOM_GROUPS) for g in range(6))  # mjx.ray's mask
+        seen = np.isin(np.asarray(self.model.geom_group), CAMERA_GEOM_GROUPS)
         self._ray_candidates = raycast.candidates(self.model, np.flatnonzero(seen))
         if c.camera_caster == "culled":
             self._ray_tiles = raycast.make_tiles(np.asarray(self._rays), c.image_height, c.image_width, int(c.camera_tile))
@@ -420,7 +422,6 @@ class ClutterEnv:
         ray against every geom at once, so one pass over 76,800 pixels x thousands of worlds
         would hold tens of GB of intermediates."""
         origin = self.T_world_camera[:3, 3]
-        groups = tuple(int(g in (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)) for g in range(6))
         model = self.world_model(state.slot_object)
         d = state.data
         if self.config.camera_caster == "culled" and dirs.shape[0] == self._rays.shape[0]:  # a whole image
@@ -432,7 +433,7 @@ class ClutterEnv:
         if self.config.camera_caster in ("slots", "culled"):
             cast = lambda v: raycast.cast(self._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, origin, v)
         else:
-            cast = jax.vmap(lambda v: mjx.ray(model, state.data, origin, v, geomgroup=groups))
+            cast = jax.vmap(lambda v: mjx.ray(model, d, origin, v, geomgroup=self._ray_geomgroup))
         if chunks <= 1 or dirs.shape[0] % chunks:
             return cast(dirs)
         dist, geom = jax.lax.map(cast, dirs.reshape(chunks, -1, 3))

@@ -17,6 +17,14 @@ import os
 DEFAULT_DIR = os.path.join(os.path.expanduser("~"), ".cache", "idt_jax", "jax_compilation_cache")
 
 
+def define_flag():
+    """The entry points' ``--compilation_cache`` flag (absl), defaulting to :data:`DEFAULT_DIR`;
+    pass its ``.value`` to :func:`enable`."""
+    from absl import flags
+
+    return flags.DEFINE_string("compilation_cache", DEFAULT_DIR, "folder of JAX's persistent compilation cache ('' = off)")
+
+
 def enable(path: str = DEFAULT_DIR, min_compile_time_s: float = 1.0) -> str | None:
     """Turns on the persistent cache in ``path`` (created if missing) for programs that took
     at least ``min_compile_time_s`` seconds to compile. ``path`` empty: does nothing.

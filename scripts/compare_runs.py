@@ -4,7 +4,8 @@
 
 Each argument is a workdir holding ``summary.json`` (``eval.py``'s output) and, where kept,
 ``trials.jsonl[.gz]`` (then the statistics are recomputed from the trials), optionally
-``=label``; a sweep gives one column group per setting (``label[i]``, in the sweep's order). Prints one Markdown table per experiment: success % per object and method
+``=label``; a sweep gives one column group per setting (``label[i]``, in the sweep's order).
+Prints one Markdown table per experiment: success % per object and method
 (methods in the first run's order), the totals, macro rates and paired differences.
 """
 
