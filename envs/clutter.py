@@ -469,7 +469,9 @@ class ClutterEnv:
     # ------------------------------------------------------------------ grasping
     def grasp_command(self, grasp: planner_lib.Grasp) -> ge.GraspCommand:
         """A planner grasp in this camera's pixels -> world-frame TCP command."""
-        pose = camera_lib.grasp_to_world(grasp.u, grasp.v, grasp.angle, grasp.depth, self.intrinsics, self.T_world_camera)
+        pose = camera_lib.grasp_to_world(
+            grasp.u, grasp.v, grasp.angle, grasp.depth, self.intrinsics, self.T_world_camera, grasp.surface_depth
+        )
         z = jnp.maximum(pose.position[2] - self.config.grasp_depth_offset_m, self.config.min_grasp_height_m)
         return ge.GraspCommand(pose.position[0], pose.position[1], z, pose.yaw, grasp.width)
 

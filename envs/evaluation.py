@@ -190,6 +190,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                         angle=round(float(a.angle[s, t]), 4),
                         width=round(float(a.width[s, t]), 4),
                         depth=round(float(a.grasp_depth[s, t]), 4),
+                        surface_depth=round(float(a.surface_depth[s, t]), 4),
                         quality=round(float(a.quality[s, t]), 4),
                         branch=int(a.branch[s, t]),
                     ),
@@ -369,13 +370,17 @@ OUTCOME_COLOURS = {"ok": "lime", "blocked": "red", "missed": "orange", "slipped"
 def pad_footprints(grasp: dict, pcfg: planner.PlannerConfig):
     """The two pad rectangles of a trial row's grasp in image pixels, each (4, 2) (u, v)
     corners: ``finger_thickness_m`` thick along the closing line from half the opening
-    outwards, ``finger_width_m`` across it, at the scale of the finger-tip depth."""
+    outwards, ``finger_width_m`` across it, where the finger tips are (straight below the
+    grasp point read at the top's depth; rows without ``surface_depth``: at the point)."""
     k = pcfg.intrinsics
-    px = k.fx / max(float(grasp["depth"]), 1e-3)  # pixels per metre at the tips
+    tips = max(float(grasp["depth"]), 1e-3)
+    px = k.fx / tips  # pixels per metre at the tips
     a = float(grasp["angle"])
     along = np.array([np.cos(a), -np.sin(a)])
     across = np.array([np.sin(a), np.cos(a)])
-    centre = np.array([grasp["u"], grasp["v"]], float)
+    principal = np.array([k.cx, k.cy])
+    scale = float(grasp.get("surface_depth", tips)) / tips
+    centre = principal + (np.array([grasp["u"], grasp["v"]], float) - principal) * scale
     half, t, w = grasp["width"] / 2 * px, pcfg.finger_thickness_m * px, pcfg.finger_width_m / 2 * px
     pads = []
     for side in (1.0, -1.0):

@@ -60,6 +60,7 @@ class Attempts:
     pads_free: jax.Array  # bool: the pads at the commanded pose overlapped nothing (ground truth)
     pads_hit: jax.Array  # int32: what they overlapped, index into env.object_names (-1 none, -2 table)
     grasp_depth: jax.Array  # planned finger-tip depth along the camera axis, metres
+    surface_depth: jax.Array  # depth of the target's top, where (u, v) is read, metres
 
 
 @struct.dataclass
@@ -102,6 +103,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
         pads_free=info.pads_free,
         pads_hit=info.pads_hit,
         grasp_depth=grasp.depth,
+        surface_depth=grasp.surface_depth,
     )
 
 

@@ -90,7 +90,7 @@ def wrap_half_pi(a):
 
 
 @full_precision
-def grasp_to_world(u, v, angle, depth, k: Intrinsics, T_world_camera) -> GripperPose:
+def grasp_to_world(u, v, angle, depth, k: Intrinsics, T_world_camera, surface_depth=None) -> GripperPose:
     """Image-plane grasp -> world gripper pose.
 
     Args:
@@ -98,11 +98,18 @@ def grasp_to_world(u, v, angle, depth, k: Intrinsics, T_world_camera) -> Gripper
       angle: closing direction in the image, radians from +u towards -v.
       depth: depth of the tool centre point along the camera axis, metres.
       k: intrinsics; T_world_camera: (4, 4) extrinsics.
+      surface_depth: depth (metres) at which (u, v) was read: the tool centre point lies
+        straight below that point along the camera axis (the planner's grasp point is
+        metric at the object's top; reading the pixel at the deeper finger-tip depth
+        would slide the tool centre point away from the optical axis by
+        off-axis distance x insertion / top depth). ``None``: on the pixel's ray at ``depth``.
     """
-    centre = pixel_to_camera(u, v, depth, k)
-    # A point one pixel-scale step along the closing line, at the same depth.
+    read_at = depth if surface_depth is None else surface_depth
+    on_top = pixel_to_camera(u, v, read_at, k)
+    centre = jnp.stack([on_top[0], on_top[1], jnp.asarray(depth, on_top.dtype)])
+    # A step one pixel along the closing line, at the same depth.
     du, dv = jnp.cos(angle), -jnp.sin(angle)
-    other = pixel_to_camera(u + du, v + dv, depth, k)
+    other = centre + (pixel_to_camera(u + du, v + dv, read_at, k) - on_top)
     p_world = transform(T_world_camera, centre)
     d_world = transform(T_world_camera, other) - p_world
     d_world = d_world / jnp.maximum(jnp.linalg.norm(d_world), 1e-12)

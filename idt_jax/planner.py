@@ -84,12 +84,15 @@ class Grasp:
     """A planned parallel-jaw grasp in image coordinates (all fields are arrays).
 
     Attributes:
-      u, v: grasp centre (the tool centre point), pixels (float): the method's grasp point
-        moved along the closing line to the middle of the object's chord there.
+      u, v: grasp centre, pixels (float): the image point of the method's grasp point,
+        moved along the closing line to the middle of the object's chord there, on the
+        object's top (at ``surface_depth``). The tool centre point lies straight below it
+        along the camera axis, at ``depth`` (:func:`idt_jax.camera.grasp_to_world`).
       angle: closing direction, radians from +u towards -v, wrapped to [-pi/2, pi/2).
       width: opening to command, metres (extent along the closing line + clearance, capped
         at the stroke).
       depth: depth of the finger tips along the camera axis, metres.
+      surface_depth: depth of the object's top, where (u, v) is read, metres.
       quality: GQ = d_env - d_obj of the chosen area, metres (pca: object height).
       valid: bool.
       branch: 0 whole box (r_f < 30), 1 divided (r_f >= 30), 2 baseline.
@@ -102,6 +105,7 @@ class Grasp:
     angle: jax.Array
     width: jax.Array
     depth: jax.Array
+    surface_depth: jax.Array
     quality: jax.Array
     valid: jax.Array
     branch: jax.Array
@@ -485,7 +489,13 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     d_metric = jnp.where(ok_w, d_w, top_depth)
     xs = (us - k.cx) * d_metric / k.fx
     ys = (vs - k.cy) * d_metric / k.fy
-    center_m = (center - jnp.stack([k.cx, k.cy])) * top_depth / jnp.stack([k.fx, k.fy])
+    # The proposal's point is an image point; the chord and the pads are metric. A tall or
+    # round object's mask also holds the side it shows the camera, which pulls its image
+    # centroid towards the optical axis: the point moves by the offset from that centroid
+    # to the centroid of the object's footprint seen from straight above.
+    f, c = jnp.stack([k.fx, k.fy]), jnp.stack([k.cx, k.cy])
+    offset_px = jnp.where(jnp.any(m_w), _footprint_centroid(win, xs, ys, top_depth, k) - win.geometry.centroid, 0.0)
+    center_m = (center + offset_px - c) * top_depth / f
     candidates = jnp.concatenate([angle[None], p.alt_angles])
     allowed = jnp.concatenate([jnp.ones(1, bool), p.alt_free])
     half_pad_m = 0.5 * config.finger_width_m
@@ -502,7 +512,7 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     # opening of extent + clearance about a point off that middle puts a pad on the object.)
     shift_m = 0.5 * (chord_lo[choice] + chord_hi[choice])
     closing_uv = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
-    center = center + shift_m * closing_uv * jnp.stack([k.fx, k.fy]) / top_depth
+    center = c + (center_m + shift_m * closing_uv) * f / top_depth
     grasp_depth = top_depth + insertion_depth(jnp.where(background > 0, background - top_depth, 0.0), config)
     grasp_depth = jnp.where(background > 0, jnp.minimum(grasp_depth, background - config.table_clearance_m), grasp_depth)
 
@@ -539,12 +549,26 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
         angle=finite(angle),
         width=finite(width),
         depth=finite(grasp_depth),
+        surface_depth=finite(top_depth),
         quality=finite(jnp.where(valid, p.quality, 0.0)),
         valid=valid,
         branch=p.branch,
         reason=reason,
         free_ratio=finite(win.geometry.free_ratio),
     )
+
+
+def _footprint_centroid(win: Window, xs, ys, top_depth, k: Intrinsics):
+    """Image point (pixels, read at ``top_depth``) of the centroid of the object's footprint
+    seen from straight above: the window's mask samples, each back-projected with its own
+    depth (``xs``, ``ys``: camera x, y, metres), marked on the window's grid laid at the
+    top's depth. Side walls land on the footprint's edge instead of adding area of their own."""
+    cols = jnp.round((xs * k.fx / top_depth + k.cx - win.us[0, 0]) / win.pixel).astype(jnp.int32)
+    rows = jnp.round((ys * k.fy / top_depth + k.cy - win.vs[0, 0]) / win.pixel).astype(jnp.int32)
+    inside = (rows >= 0) & (rows < win.mask.shape[0]) & (cols >= 0) & (cols < win.mask.shape[1])
+    marked = jnp.zeros(win.mask.shape, bool).at[rows, cols].max(win.mask & inside, mode="drop")
+    n = jnp.maximum(jnp.sum(marked), 1)
+    return jnp.stack([jnp.sum(jnp.where(marked, win.us, 0.0)), jnp.sum(jnp.where(marked, win.vs, 0.0))]) / n
 
 
 def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
@@ -582,4 +606,6 @@ def insertion_depth(height_m, config: PlannerConfig = PlannerConfig()):
 @full_precision
 def grasp_pose(grasp: Grasp, config: PlannerConfig, T_world_camera) -> camera_lib.GripperPose:
     """World-frame top-down gripper pose of a planned grasp (see :mod:`idt_jax.camera`)."""
-    return camera_lib.grasp_to_world(grasp.u, grasp.v, grasp.angle, grasp.depth, config.intrinsics, T_world_camera)
+    return camera_lib.grasp_to_world(
+        grasp.u, grasp.v, grasp.angle, grasp.depth, config.intrinsics, T_world_camera, grasp.surface_depth
+    )

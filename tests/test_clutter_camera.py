@@ -68,7 +68,8 @@ def test_grasp_command_maps_pixels_to_the_world(env):
     k = env.intrinsics
     g = planner.Grasp(
         u=jnp.float32(k.cx), v=jnp.float32(k.cy), angle=jnp.float32(0.0), width=jnp.float32(0.07),
-        depth=jnp.float32(env.config.camera_height_m - 0.02), quality=jnp.float32(0), valid=jnp.array(True),
+        depth=jnp.float32(env.config.camera_height_m - 0.02),
+        surface_depth=jnp.float32(env.config.camera_height_m - 0.05), quality=jnp.float32(0), valid=jnp.array(True),
         branch=jnp.int32(0), reason=jnp.int32(0), free_ratio=jnp.float32(0),
     )
     c = env.grasp_command(g)

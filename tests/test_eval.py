@@ -148,7 +148,10 @@ def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_r
     again = [r for r in rows if r["setting"] == 0]
     assert again and again == [r for r in read_trials(c.workdir) if r["scene"] == 0]
     no_stop = [r for r in rows if r["setting"] == 1]
-    assert [(r["scene"], r["attempt"]) for r in no_stop] == [(r["scene"], r["attempt"]) for r in again]
+    # The same scene and attempt order; a later target may be gone (an arm that does not
+    # stop can push it off the table), so the counted attempts are a subset.
+    order = lambda rows: [(r["scene"], r["attempt"], r["slot"], r["object"]) for r in rows]
+    assert order(no_stop)[0] == order(again)[0] and set(order(no_stop)) <= set(order(again))
     assert all(r["reason"] != "blocked" for r in no_stop)
     md = open(os.path.join(tmp_path, "summary.md")).read()
     assert "## Sweep" in md and "schedule.stop=none" in md
