@@ -11,11 +11,15 @@ import ml_collections
 
 
 def load_config(path: str) -> ml_collections.ConfigDict:
-    """``get_config()`` of a config file (``configs/x.py``)."""
+    """``get_config()`` of a config file (``configs/x.py``); ``configs/x.py:text`` passes
+    ``text`` to ``get_config``, as ml_collections' config flags do."""
+    path, colon, argument = path.partition(":")
     spec = importlib.util.spec_from_file_location("_config_under_check", path)
+    if spec is None:
+        raise FileNotFoundError(f"no config file {path!r}")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return module.get_config()
+    return module.get_config(argument) if colon else module.get_config()
 
 
 def _known(node):

@@ -7,6 +7,8 @@ import os
 import ml_collections
 import pytest
 
+from idt_jax import config_check
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NAMES = sorted(os.path.basename(p)[:-3] for p in glob.glob(os.path.join(ROOT, "configs", "*.py")) if not p.endswith("__init__.py"))
 
@@ -24,3 +26,13 @@ def test_arm_sweep_takes_the_arms_to_run():
     assert stops(arms.get_config("force, penetration,none")) == ["force", "penetration", "none"]
     with pytest.raises(ValueError, match="subset of"):
         arms.get_config("soft")
+
+
+def test_override_check_reads_a_config_argument():
+    """``--config=path:argument`` (ml_collections' syntax) reaches get_config in the check
+    that runs before the flags are parsed."""
+    path = os.path.join(ROOT, "configs", "eval_paper_arms.py")
+    c = config_check.load_config(f"{path}:force,none")
+    assert [s["schedule"]["stop"] for s in c.sweep] == ["force", "none"]
+    assert config_check.unknown_override([f"--config={path}:force", "--config.scenes=5"]) is None
+    assert "nope" in config_check.unknown_override([f"--config={path}:force", "--config.nope=5"])
