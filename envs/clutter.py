@@ -174,7 +174,8 @@ class ClutterEnv:
         self.schedule = ge.GraspSchedule(**c.schedule.to_dict())
         self.depth_model = sensing.DepthModel(**c.depth_model.to_dict())
         n_slots = int(c.num_objects)
-        slotted = [objects.slotted(s) for s in specs]
+        self.slot_template = objects.slot_template(specs)
+        slotted = [objects.slotted(s, self.slot_template) for s in specs]
         # The template model: slot i holds object i (mod the set) until a world says otherwise.
         template_objects = np.arange(n_slots) % len(specs)
         self.model, self.handles = scene.compile_scene(
@@ -182,7 +183,7 @@ class ClutterEnv:
         )
         self.mx = mjx.put_model(self.model, impl=c.physics_impl)
         self._shapes = {k: jnp.asarray(v) for k, v in scene.slot_shapes(slotted).items()}
-        n_template = len(objects.SLOT_TEMPLATE)
+        n_template = len(self.slot_template)
         self._slot_geoms = np.asarray(self.model.body_geomadr)[list(self.handles.object_body)][:, None] + np.arange(n_template)
         self._slot_dofs = np.asarray(self.handles.object_dof)[:, None] + np.arange(6)
         self._execute = ge.make_grasp_executor(self.mx, self.handles, self.schedule)
@@ -314,7 +315,7 @@ class ClutterEnv:
         slot_object = np.asarray(self._check_slots(slot_object))
         if slot_object.min() < 0 or slot_object.max() >= len(self.object_names):
             raise ValueError(f"slot_object {slot_object} out of range for {len(self.object_names)} objects")
-        specs = [objects.slotted(objects.OBJECTS[self.object_names[int(o)]]) for o in slot_object]
+        specs = [objects.slotted(objects.OBJECTS[self.object_names[int(o)]], self.slot_template) for o in slot_object]
         names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in self.handles.object_body]
         model, _ = scene.compile_scene(specs, scene.PhysicsOptions(**self.config.physics.to_dict()), names)
         return model

@@ -268,6 +268,18 @@ SLOT_TEMPLATE = (
 _SPARE_SIZE = {"box": (0.001, 0.001, 0.001), "sphere": (0.001,), "capsule": (0.001, 0.001)}
 
 
+def slot_template(specs) -> tuple:
+    """The entries of :data:`SLOT_TEMPLATE` that some object of ``specs`` uses, in its
+    order: the smallest template on which every one of these objects is laid out exactly as
+    on the full one (the same entries, hence the same physics), without the spares no object
+    of the set needs. Fewer geoms per slot mean fewer collision pairs per world; an env of
+    exp1's objects needs no capsule and no third table box (6 entries instead of 10)."""
+    used = set()
+    for spec in specs:
+        used |= {t for t, g in enumerate(slotted(spec).geoms) if not g.spare}
+    return tuple(entry for t, entry in enumerate(SLOT_TEMPLATE) if t in used)
+
+
 def slotted(spec: ObjectSpec, template=SLOT_TEMPLATE) -> ObjectSpec:
     """``spec`` with its geoms laid out on the slot template, in the template's order.
 

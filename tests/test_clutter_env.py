@@ -143,9 +143,9 @@ def test_spare_geoms_touch_nothing_and_the_scene_keeps_its_contacts(dense_env, s
         state = scenes[name]
         spares = set()
         for slot, obj in enumerate(np.asarray(state.slot_object)):
-            layout = objects.slotted(objects.OBJECTS[env.object_names[int(obj)]])
+            layout = objects.slotted(objects.OBJECTS[env.object_names[int(obj)]], env.slot_template)
             spares |= {int(g) for g, geom in zip(_slot_geoms(env, slot), layout.geoms) if geom.spare}
-        assert len(spares) >= 5 * (len(objects.SLOT_TEMPLATE) - 4)  # no object uses more than 4 entries
+        assert len(spares) >= 5 * (len(env.slot_template) - 4)  # no object uses more than 4 entries
         kept, reference = contact_check.kept_and_reference_contacts(env, state)
         assert not {g for pair in kept for g in pair} & spares
         assert reference, "a settled scene rests on the table"
@@ -172,7 +172,7 @@ def test_world_model_gives_each_slot_its_objects_fields(dense_env):
     np.testing.assert_allclose(m.dof_invweight0[dofs], fixed.dof_invweight0[fixed_dofs], rtol=1e-5)
     for slot, o in enumerate(slot_object):  # each real geom sits at its template entry
         spec = objects.OBJECTS[env.object_names[o]]
-        layout = [(g.kind, g.size, g.pos, g.yaw_deg) if not g.spare else None for g in objects.slotted(spec).geoms]
+        layout = [(g.kind, g.size, g.pos, g.yaw_deg) if not g.spare else None for g in objects.slotted(spec, env.slot_template).geoms]
         fixed_geoms = np.flatnonzero(fixed.geom_bodyid == handles.object_body[slot])
         for g, fixed_geom in zip(spec.geoms, fixed_geoms):
             entry = _slot_geoms(env, slot)[layout.index((g.kind, g.size, g.pos, g.yaw_deg))]
