@@ -35,6 +35,7 @@ def test_doubled_head_wraps_90_to_minus_90():
     assert datagen.class_angles_deg(IAF17)[int(gpem.decode("doubled", IAF17, out)[0])] == 90
 
 
+@pytest.mark.slow  # the exhaustive accuracy runs the network on every labelled tile pattern
 @pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
 def test_shipped_weights_accuracy(layout):
     model = gpem.load_pretrained(layout)

@@ -40,6 +40,7 @@ def planned():
     return out
 
 
+@pytest.mark.slow  # 24 planner compilations
 def test_planner_outputs_match_the_recording():
     golden = np.load(GOLDEN)
     now = planned()
