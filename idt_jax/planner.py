@@ -23,7 +23,11 @@ on the object); when the
 object is wider than the stroke along the chosen angle, the planner takes the nearest other
 direction its tile shows free (pca: none) and otherwise returns ``valid=False`` with reason
 ``too_wide``; extents are measured on the pixels back-projected with their own depths, so
-the side walls a perspective camera sees do not widen tall objects. The grasp depth is the
+the side walls a perspective camera sees do not widen tall objects. The grasp point is
+metric too: a method's image point moves by the offset from the mask's image centroid to
+its top-view footprint's centroid (a tall object's visible wall pulls the former towards
+the optical axis), and ``(u, v)`` is read at the top's depth (``surface_depth``), with the
+tool centre point straight below it (:func:`idt_jax.camera.grasp_to_world`). The grasp depth is the
 object's top plus the insertion depth (:func:`insertion_depth`), never deeper
 than the table minus a clearance. Invalid grasps keep finite numbers and carry a reason code
 (:data:`REASONS`); nothing in here raises on bad data inside ``jit``.
