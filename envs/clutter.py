@@ -82,6 +82,10 @@ def default_config() -> ml_collections.ConfigDict:
     # imager's shadow, edge dropout, 1 mm quantisation; D435 defaults), applied when
     # observe() gets a key and depth_model.enabled is set.
     c.depth_model = ml_collections.ConfigDict(dataclasses.asdict(sensing.DepthModel()))
+    # An instance segmenter's errors (envs/sensing.py: missed small objects, merged
+    # neighbours, masks grown or shrunk by k pixels), applied by perceive() when
+    # segmentation_model.enabled is set; the exact segmentation stays the bookkeeping's.
+    c.segmentation_model = ml_collections.ConfigDict(dataclasses.asdict(sensing.SegmentationModel()))
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
     c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
@@ -173,6 +177,7 @@ class ClutterEnv:
         physics = scene.PhysicsOptions(**c.physics.to_dict())
         self.schedule = ge.GraspSchedule(**c.schedule.to_dict())
         self.depth_model = sensing.DepthModel(**c.depth_model.to_dict())
+        self.segmentation_model = sensing.SegmentationModel(**c.segmentation_model.to_dict())
         n_slots = int(c.num_objects)
         self.slot_template = objects.slot_template(specs)
         slotted = [objects.slotted(s, self.slot_template) for s in specs]
@@ -443,19 +448,30 @@ class ClutterEnv:
     @full_precision
     def observe(self, state: State, key=None):
         """-> depth (H, W) float32 metres along the optical axis (0 = no return), and
-        segmentation (H, W) int32 slot ids (0 = table). ``key`` draws the optional depth
-        noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``) and, with
-        ``depth_model.enabled``, the stereo camera model (envs/sensing.py)."""
+        segmentation (H, W) int32 slot ids (0 = table). Without ``key`` the exact images;
+        with it, what the sensors report (:meth:`perceive`)."""
         k, c = self.intrinsics, self.config
         dist, geom = self._cast(state, self._rays, int(c.ray_chunks))
-        depth = jnp.where(dist >= 0, dist, 0.0).reshape(k.height, k.width)
+        depth = jnp.where(dist >= 0, dist, 0.0).reshape(k.height, k.width).astype(jnp.float32)
         seg = self._slot_of_geom(state, geom).reshape(k.height, k.width)
-        if key is not None and (c.depth_noise_std_m > 0 or c.depth_hole_fraction > 0):
+        if key is None:
+            return depth, seg
+        return self.perceive(depth, seg, key)
+
+    def perceive(self, depth, seg, key):
+        """Exact images (from :meth:`observe` without a key) -> what the sensors report: the
+        depth noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``), with
+        ``depth_model.enabled`` the stereo camera model, with ``segmentation_model.enabled``
+        the segmenter's errors (envs/sensing.py). Each off leaves its image as it was."""
+        k, c = self.intrinsics, self.config
+        if c.depth_noise_std_m > 0 or c.depth_hole_fraction > 0:
             kn, kh = jax.random.split(key)
             depth = depth + c.depth_noise_std_m * jax.random.normal(kn, depth.shape)
             depth = jnp.where(jax.random.uniform(kh, depth.shape) < c.depth_hole_fraction, 0.0, depth)
-        if key is not None and self.depth_model.enabled:
+        if self.depth_model.enabled:
             depth = sensing.realsense_depth(depth, jax.random.fold_in(key, 1), float(k.fx), self.depth_model)
+        if self.segmentation_model.enabled:
+            seg = sensing.segmentation_errors(seg, jax.random.fold_in(key, 2), int(c.num_objects), self.segmentation_model)
         return depth.astype(jnp.float32), seg
 
     @full_precision

@@ -5,7 +5,8 @@ and shards them over devices. Both return :class:`Attempts` with a leading attem
 of static length, and a ``counted`` flag that says which entries are real attempts.
 
 - ``paper``: the scene's objects are attempted once each, in a random order; the policy
-  sees a segmentation that holds only the object to attempt (depth shows everything);
+  sees a segmentation that holds only the object to attempt (depth shows everything;
+  with the segmenter's errors on, the reported instance that covers the object);
   a success removes the object. An object that already left the table (knocked off by an
   earlier attempt) is not attempted (``counted = False``); nor is one still on the table
   that no pixel shows (buried under a neighbour that an earlier attempt tipped over):
@@ -107,6 +108,19 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
     )
 
 
+def _target_mask(env: clutter.ClutterEnv, seg_exact, seg, target):
+    """The segmentation the ``paper`` protocol hands the policy: only the reported instance
+    that covers most of ``target``'s exact pixels, under ``target``'s id. With the
+    segmenter's errors on, that instance may hold a merged neighbour, a grown or shrunk
+    rim, or nothing (a missed target: the policy finds an empty mask, the attempt fails)."""
+    if not env.segmentation_model.enabled:
+        return jnp.where(seg == target, seg, 0)
+    ids = jnp.arange(1, int(env.config.num_objects) + 1)
+    cover = jnp.sum((seg_exact == target)[None] & (seg[None] == ids[:, None, None]), axis=(1, 2))
+    reported = jnp.where(jnp.any(cover > 0), jnp.argmax(cover) + 1, -1)
+    return jnp.where(seg == reported, target, 0).astype(seg.dtype)
+
+
 def _keep(flag, new, old):
     return clutter.where_state(flag, new, old)
 
@@ -133,10 +147,11 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         target, k = inputs
         k_obs, k_policy = jax.random.split(k)
         present = state.present[target - 1]
-        depth, seg = env.observe(state, k_obs)
-        visible = jnp.any(seg == target)
+        depth, seg_exact = env.observe(state)
+        depth, seg = env.perceive(depth, seg_exact, k_obs)
+        visible = jnp.any(seg_exact == target)
         attempted = present & visible
-        grasp = _choose(policies, method_index, depth, jnp.where(seg == target, seg, 0), k_policy)
+        grasp = _choose(policies, method_index, depth, _target_mask(env, seg_exact, seg, target), k_policy)
         new_state, info = env.execute_grasp(state, grasp, target_slot=target, arm=arm)
         record = _record(attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
         return _keep(attempted, new_state, state), record
@@ -156,7 +171,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     def attempt(carry, k):
         state, failures, done = carry
         k_obs, k_policy = jax.random.split(k)
-        depth, seg = env.observe(state, k_obs)
+        depth, seg = env.perceive(*env.observe(state), k_obs)
         grasp = _choose(policies, method_index, depth, seg, k_policy)
         attempted = ~done & grasp.valid
         new_state, info = env.execute_grasp(state, grasp, arm=arm)

@@ -1,4 +1,5 @@
-"""A RealSense-like (active stereo, Intel D4xx) depth model for the clutter env's camera.
+"""What a real sensor stack reports instead of the ray caster's exact images: a
+RealSense-like (active stereo, Intel D4xx) depth model and an instance segmenter's errors.
 
 A stereo camera measures disparity ``d = f * B / z`` (focal length ``f`` in pixels,
 baseline ``B``); its errors follow from that:
@@ -21,6 +22,25 @@ stays 0). Everything is a jnp function of the image and a key, so it runs inside
 jitted ``observe``; ``DepthModel()`` defaults are the D435 values above, and the env uses
 the model only when ``depth_model.enabled`` is set (off, its images are the ray caster's
 bit for bit).
+
+The segmentation model (:class:`SegmentationModel`, :func:`segmentation_errors`) stands
+for an instance segmenter such as the paper's Mask R-CNN. It works on the label image
+(0 = table, 1..n = objects) and makes the three errors such networks make in clutter, in
+this order:
+
+- **Missed small object**: an instance of fewer than ``miss_area_px`` pixels is not
+  reported (its pixels read 0) with probability ``miss_prob``; its depth stays.
+- **Merged neighbour**: with probability ``merge_prob`` an instance absorbs one of the
+  instances at most ``merge_gap_px`` table pixels away (drawn uniformly): the two come back as
+  one mask under the first's id, as two touching objects of one colour often do.
+- **Boundary error**: every mask grows (``grow_px`` > 0) or shrinks (< 0) by that many
+  pixels (3 x 3 square steps: Chebyshev distance). A grown mask takes table pixels only,
+  since a label image holds one id per pixel (where two grown masks meet, the higher id
+  takes the pixel); a shrunk mask gives its rim to the table.
+
+The draws are per instance, from the key; the evaluation protocols apply the model to the
+segmentation the policy sees and keep the exact one for bookkeeping (which object is on the
+table, visible, attempted).
 """
 
 from __future__ import annotations
@@ -107,3 +127,82 @@ def realsense_depth(depth, key, focal_px: float, model: DepthModel = DepthModel(
     if model.quantum_m > 0:
         out = jnp.round(out / model.quantum_m) * model.quantum_m
     return jnp.where(holes, 0.0, out).astype(depth.dtype)
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentationModel:
+    """Parameters of :func:`segmentation_errors` (see the module docstring).
+
+    Attributes:
+      enabled: apply the model to the segmentation the policies see.
+      grow_px: every mask grows (> 0) or shrinks (< 0) by this many pixels.
+      merge_prob: probability an instance absorbs a neighbour (one is drawn among them).
+      merge_gap_px: neighbours: at most this many table pixels away (Chebyshev; 0 = touching).
+      miss_prob: probability a small instance is not reported.
+      miss_area_px: instances of fewer pixels than this are small.
+    """
+
+    enabled: bool = False
+    grow_px: int = 0
+    merge_prob: float = 0.0
+    merge_gap_px: int = 2
+    miss_prob: float = 0.0
+    miss_area_px: int = 0
+
+    def __post_init__(self):
+        if int(self.grow_px) != self.grow_px or int(self.merge_gap_px) != self.merge_gap_px or int(self.miss_area_px) != self.miss_area_px:
+            raise ValueError("segmentation_model: grow_px, merge_gap_px and miss_area_px must be integers")
+        for name in ("merge_prob", "miss_prob"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"segmentation_model.{name} must be in [0, 1], got {getattr(self, name)!r}")
+        if self.merge_gap_px < 0 or self.miss_area_px < 0:
+            raise ValueError("segmentation_model: merge_gap_px and miss_area_px must be >= 0")
+
+
+def _shifts(image, fill):
+    """The 8 neighbours' values of every pixel, (8, H, W), ``fill`` outside the image."""
+    p = jnp.pad(image, 1, constant_values=fill)
+    h, w = image.shape
+    return jnp.stack([p[1 + dv:1 + dv + h, 1 + du:1 + du + w] for dv in (-1, 0, 1) for du in (-1, 0, 1) if dv or du])
+
+
+def grow_labels(seg, steps: int):
+    """Each mask grown by ``steps`` pixels into the table (label 0); negative shrinks."""
+    for _ in range(abs(int(steps))):
+        if steps > 0:
+            seg = jnp.where(seg == 0, jnp.max(_shifts(seg, 0), axis=0), seg)
+        else:  # a pixel stays only when its 8 neighbours hold its label (the image edge counts as inside)
+            inside = jnp.all((_shifts(seg, -1) == seg) | (_shifts(seg, -1) == -1), axis=0)
+            seg = jnp.where(inside, seg, 0)
+    return seg
+
+
+def _near(mask, steps: int):
+    """``mask`` grown by ``steps`` pixels (bool)."""
+    for _ in range(steps):
+        mask = mask | jnp.any(_shifts(mask, False), axis=0)
+    return mask
+
+
+def segmentation_errors(seg, key, max_label: int, model: SegmentationModel):
+    """A label image (H, W) int32 (0 = table, 1..``max_label`` = instances) -> the one a
+    segmenter with ``model``'s errors would report (same shape and ids)."""
+    labels = jnp.arange(1, max_label + 1)
+    k_miss, k_merge, k_pick = jax.random.split(key, 3)
+    if model.miss_prob > 0 and model.miss_area_px > 0:
+        area = jnp.sum(seg[None] == labels[:, None, None], axis=(1, 2))
+        missed = (area > 0) & (area < model.miss_area_px) & (jax.random.uniform(k_miss, (max_label,)) < model.miss_prob)
+        seg = jnp.where(jnp.any(missed[:, None, None] & (seg[None] == labels[:, None, None]), axis=0), 0, seg)
+    if model.merge_prob > 0:
+        merges = jax.random.uniform(k_merge, (max_label,)) < model.merge_prob
+        picks = jax.random.uniform(k_pick, (max_label, max_label))
+        for i in range(max_label):  # in id order: an absorbed instance absorbs nothing more
+            own = seg == i + 1
+            near = _near(own, int(model.merge_gap_px) + 1)
+            touching = jnp.any((near[None] & (seg[None] == labels[:, None, None])), axis=(1, 2)) & (labels != i + 1)
+            chosen = jnp.argmax(jnp.where(touching, picks[i], -1.0)) + 1
+            absorb = merges[i] & jnp.any(own) & jnp.any(touching)
+            seg = jnp.where(absorb & (seg == chosen), i + 1, seg)
+    if model.grow_px:
+        seg = grow_labels(seg, int(model.grow_px))
+    return seg.astype(jnp.int32)

@@ -153,16 +153,20 @@ def test_auto_physics_picks_warp_only_on_a_gpu_with_warp():
 
 @pytest.mark.slow
 def test_depth_model_in_the_camera(env, observe):
-    """depth_model on: the same exact image without a key (the model is only drawn with
-    one), and with a key the table's noise at the stereo RMS."""
+    """depth_model and segmentation_model on: the same exact images without a key (the
+    models are only drawn with one); with a key the table's noise at the stereo RMS, and
+    the segmenter (told to miss every object) reports none."""
     stereo = envs.make("ur5_clutter", object_set=["red_block", "board_eraser"], num_objects=2, image_width=64,
-                       image_height=48, depth_model={"enabled": True, "edge_dropout": 0.0})
+                       image_height=48, depth_model={"enabled": True, "edge_dropout": 0.0},
+                       segmentation_model={"enabled": True, "miss_prob": 1.0, "miss_area_px": 64 * 48})
     state = _state_with(env, [(0.0, 0.0, 0.0), (0.1, -0.05, 0.5)])
     exact, seg = observe(state)
-    again, _ = jax.jit(stereo.observe)(state)
+    again, seg_again = jax.jit(stereo.observe)(state)
     np.testing.assert_array_equal(np.asarray(again), np.asarray(exact))
-    noisy, _ = jax.jit(stereo.observe)(state, jax.random.PRNGKey(3))
+    np.testing.assert_array_equal(np.asarray(seg_again), np.asarray(seg))
+    noisy, seg_reported = jax.jit(stereo.observe)(state, jax.random.PRNGKey(3))
     exact, noisy, seg = np.asarray(exact), np.asarray(noisy), np.asarray(seg)
+    assert np.any(seg > 0) and not np.any(np.asarray(seg_reported))
     k, h = stereo.intrinsics, stereo.config.camera_height_m
     table = (seg == 0) & (noisy > 0)
     want = h * h * 0.08 / (k.fx * 0.05)
