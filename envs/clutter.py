@@ -49,13 +49,40 @@ CAMERA_GEOM_GROUPS = (scene.TABLE_GEOM_GROUP, scene.OBJECT_GEOM_GROUP)  # what t
 INVALID_GRASP, NO_TARGET, PHYSICS_ERROR = len(ge.REASONS), len(ge.REASONS) + 1, len(ge.REASONS) + 2
 
 
+# Named scene densities: the gap range (metres) each object keeps to the neighbour it is
+# placed against. "packed" (the default) is narrower than a 9 mm pad; the paper says only
+# that the objects "were placed close to each other" (docs/results.md, "Density").
+DENSITY_PRESETS = {"packed": (0.002, 0.008), "loose": (0.005, 0.020), "sparse": (0.020, 0.050)}
+
+
+def gap_range(gap_m) -> tuple[float, float]:
+    """A DENSITY_PRESETS name or (min, max) metres -> (min, max) metres, checked."""
+    if isinstance(gap_m, str):
+        if gap_m not in DENSITY_PRESETS:
+            raise ValueError(f"unknown density preset gap_m={gap_m!r}; known: {tuple(DENSITY_PRESETS)} or (min, max) metres")
+        return DENSITY_PRESETS[gap_m]
+    try:
+        lo, hi = (float(g) for g in gap_m)
+    except (TypeError, ValueError):
+        raise ValueError(f"gap_m must be a density preset name or (min, max) metres, got {gap_m!r}") from None
+    if not 0 <= lo <= hi:
+        raise ValueError(f"gap_m must satisfy 0 <= min <= max, got {gap_m!r}")
+    return lo, hi
+
+
 def default_config() -> ml_collections.ConfigDict:
     # Not type-safe: object_set takes a set name or a list of object names.
     c = ml_collections.ConfigDict(type_safe=False)
     c.object_set = "exp1"  # "exp1", "exp2", or a list of object names
     c.num_objects = 5
-    c.workspace_half_extent_m = (0.2, 0.15)  # placement area around the world origin (in view)
-    c.gap_m = (0.002, 0.008)
+    # Where objects are placed, around the world origin: holds five objects of either set at
+    # every density preset (placement fails in < 3% of exp2 scenes at 35-50 mm gaps; 34% at
+    # 20-50 mm with (0.2, 0.15)), stays in the camera's view for objects up to 12 cm tall and
+    # in the UR5's reach (docs/results.md, "Density").
+    c.workspace_half_extent_m = (0.25, 0.19)
+    # Gaps between neighbours, (min, max) metres or a DENSITY_PRESETS name. It is data, not
+    # part of the compiled programs: reset(key, gap_m=...) and the evaluation pass it in.
+    c.gap_m = "packed"
     c.placement_candidates = 48
     c.settle_s = 0.4
     # The settle after an attempt and the arm's settle at the pre-grasp pose
@@ -256,9 +283,7 @@ class ClutterEnv:
                 f"{n} objects of {c.object_set!r} do not fit in a {2 * hx:.2f} x {2 * hy:.2f} m workspace; "
                 "enlarge workspace_half_extent_m or use fewer objects"
             )
-        lo, hi = c.gap_m
-        if not 0 <= lo <= hi:
-            raise ValueError(f"gap_m must satisfy 0 <= lo <= hi, got {c.gap_m}")
+        self.gap_m = gap_range(c.gap_m)
         if c.image_width < 8 or c.image_height < 8:
             raise ValueError("image_width and image_height must be >= 8")
         if not 0 <= c.depth_hole_fraction < 1 or c.depth_noise_std_m < 0:
@@ -338,11 +363,12 @@ class ClutterEnv:
             raise ValueError(f"{names!r} selects {mask.sum()} objects, fewer than num_objects={self.config.num_objects}")
         return mask
 
-    def _sample_layout(self, key, object_mask=None):
+    def _sample_layout(self, key, object_mask=None, gap_m=None):
         c = self.config
         return placement.sample_layout(
             key, self._discs, self._disc_ok, num_objects=int(c.num_objects), candidates=int(c.placement_candidates),
-            half_extent_m=tuple(c.workspace_half_extent_m), gap_m=tuple(c.gap_m), object_mask=object_mask,
+            half_extent_m=tuple(c.workspace_half_extent_m), gap_m=self.gap_m if gap_m is None else gap_m,
+            object_mask=object_mask,
         )
 
     def _object_qpos(self, qpos, slot, x, y, z, yaw):
@@ -356,12 +382,13 @@ class ClutterEnv:
         return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(model, dd), d)
 
     @full_precision
-    def reset(self, key, object_mask=None) -> State:
+    def reset(self, key, object_mask=None, gap_m=None) -> State:
         """A new settled scene. ``object_mask`` ((len(object_names),) bool, see
         :meth:`object_mask`) restricts which objects are drawn; it must allow at least
-        ``num_objects`` of them. Jit- and vmap-able over keys."""
+        ``num_objects`` of them. ``gap_m``: (2,) min, max gap in metres (may be traced;
+        default the config's). Jit- and vmap-able over keys."""
         key, k_layout = jax.random.split(key)
-        slot_object, poses, ok = self._sample_layout(k_layout, object_mask)
+        slot_object, poses, ok = self._sample_layout(k_layout, object_mask, gap_m)
         # Dropped from 0.5 mm: the settle finds each object's resting contact.
         d = self._settle(self.world_model(slot_object), self._placed(slot_object, poses, 0.0005), self.config.settle_s)
         return self._new_state(d, slot_object, ok, key)

@@ -135,12 +135,13 @@ def reset_key(protocol: str, key):
     return _episode_keys(protocol, key)[0]
 
 
-def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None) -> Episode:
+def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None,
+                  gap_m=None) -> Episode:
     """One scene of the ``paper`` protocol; ``num_objects`` attempts. ``arm``: as in
-    :meth:`ClutterEnv.execute_grasp`."""
+    :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`."""
     n = int(env.config.num_objects)
     k_reset, k_order, k_steps = _episode_keys("paper", key)
-    state = env.reset(k_reset, object_mask)
+    state = env.reset(k_reset, object_mask, gap_m)
     order = jax.random.permutation(k_order, n) + 1
 
     def attempt(state, inputs):
@@ -160,13 +161,14 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
 
 
-def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None) -> Episode:
+def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None,
+                  gap_m=None) -> Episode:
     """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries.
-    ``arm``: as in :meth:`ClutterEnv.execute_grasp`."""
+    ``arm``: as in :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`."""
     n = int(env.config.num_objects)
     max_attempts = 2 * n + 1
     k_reset, k_steps = _episode_keys("clear", key)
-    state = env.reset(k_reset, object_mask)
+    state = env.reset(k_reset, object_mask, gap_m)
 
     def attempt(carry, k):
         state, failures, done = carry

@@ -36,3 +36,14 @@ def test_override_check_reads_a_config_argument():
     assert [s["schedule"]["stop"] for s in c.sweep] == ["force", "none"]
     assert config_check.unknown_override([f"--config={path}:force", "--config.scenes=5"]) is None
     assert "nope" in config_check.unknown_override([f"--config={path}:force", "--config.nope=5"])
+
+
+def test_density_sweep_takes_the_levels_to_run():
+    density = importlib.import_module("configs.eval_density")
+    gaps = lambda c: [tuple(s["gap_m"]) for s in c.sweep]
+    assert len(gaps(density.get_config())) == len(density.LEVELS_MM) >= 5
+    assert gaps(density.get_config("0,3")) == [(0.002, 0.008), (0.02, 0.035)]
+    assert density.get_config("0,3").workdir != density.get_config().workdir
+    for bad in ("7", "a"):
+        with pytest.raises(ValueError, match="indices into"):
+            density.get_config(bad)
