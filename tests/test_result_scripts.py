@@ -6,6 +6,8 @@ import importlib.util
 import json
 import os
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -58,3 +60,23 @@ def test_obstacle_table_counts_pad_hits_per_method_against_pca():
     assert list(body) == ["board_eraser (35) *", "sprite_can (122)"]
     assert body["board_eraser (35) *"].endswith("| 2 | 1 | 2.00 |")
     assert body["sprite_can (122)"].endswith("| 1 | 4 | 0.25 |")
+
+
+def test_plot_sweep_orders_settings_by_the_swept_value(tmp_path):
+    """Two runs of a density sweep pooled: sorted by the gap's middle, presets resolved,
+    metres shown in mm, the figure written."""
+    entry = lambda rate: {"success_rate": rate, "successes": int(10 * rate), "trials": 10, "ci95": [0.0, 1.0],
+                          "ci95_scenes": [max(0.0, rate - 0.1), min(1.0, rate + 0.1)]}
+    setting = lambda gap, rate: {"setting": {"gap_m": gap}, "experiments": {"exp1": {"idt": entry(rate), "pca": entry(rate / 2)}}}
+    for name, settings in (("a", [setting([0.02, 0.035], 0.9)]), ("b", [setting("packed", 0.5), setting([0.008, 0.014], 0.7)])):
+        os.makedirs(tmp_path / name)
+        with open(tmp_path / name / "summary.json", "w") as f:
+            json.dump({"protocol": "paper", "settings": settings}, f)
+    plot = script("plot_sweep")
+    pts = plot.points([str(tmp_path / "a"), str(tmp_path / "b")], "gap_m")
+    assert [label for _, label, _ in pts] == ["2-8", "8-14", "20-35"]
+    assert [x for x, _, _ in pts] == pytest.approx([5.0, 11.0, 27.5])
+    lines = plot.table(pts, "gap_m").splitlines()
+    assert lines[0] == "| gap_m | exp1 idt | exp1 pca |" and lines[2].startswith("| 2-8 | 50.0")
+    plot.plot(pts, "gap, mm", str(tmp_path / "d.png"))
+    assert os.path.getsize(tmp_path / "d.png") > 1000
