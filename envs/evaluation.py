@@ -6,8 +6,9 @@ size, so every method sees the same scenes (a paired comparison). A rerun with t
 config on the same devices gives a bitwise identical ``trials.jsonl``. On another device
 count or batch size the scenes, objects and attempt order are the same and each scene's
 first attempt is bitwise the same, but XLA compiles the physics differently and the float
-rounding, amplified by contacts, can change a later attempt (measured on CPU: 1 attempt in
-20 differed between 4 devices and 1). One compiled program runs all methods of a setting
+rounding, amplified by contacts, can change a later attempt (measured on CPU, 4 devices
+against 1: 1 attempt in 20 in 5-object scenes; all 3 later attempts of two 3-object scenes
+whose first attempts were blocked descents that shoved the pack). One compiled program runs all methods of a setting
 (method = a traced ``lax.switch`` index) and all experiments (object sets = a traced
 sampling mask over one env holding the union of the sets).
 

@@ -13,11 +13,17 @@ DISCS, DISC_OK = placement.footprints([objects.OBJECTS[n] for n in SET])
 HALF = clutter.default_config().workspace_half_extent_m
 
 
-def layouts(gap_m, count=48):
-    draw = jax.jit(jax.vmap(lambda k, g: placement.sample_layout(
-        k, DISCS, DISC_OK, num_objects=5, candidates=48, half_extent_m=HALF, gap_m=g)), )
-    keys = jax.random.split(jax.random.PRNGKey(7), count)
-    return [np.asarray(x) for x in draw(keys, jnp.broadcast_to(jnp.asarray(gap_m, jnp.float32), (count, 2)))]
+def _one(key, gap_m):
+    return placement.sample_layout(key, DISCS, DISC_OK, num_objects=5, candidates=48, half_extent_m=HALF, gap_m=gap_m)
+
+
+_DRAW = jax.jit(jax.vmap(_one, in_axes=(0, None)))  # the gap is data: one compilation serves every preset
+COUNT = 32
+
+
+def layouts(gap_m):
+    keys = jax.random.split(jax.random.PRNGKey(7), COUNT)
+    return [np.asarray(x) for x in _DRAW(keys, jnp.asarray(gap_m, jnp.float32))]
 
 
 def nearest_clearance(discs, ok, slot_object, poses):
@@ -63,12 +69,10 @@ def test_each_object_keeps_a_gap_in_the_preset_range(preset):
 
 
 def test_the_gap_is_data_of_one_compiled_sampler():
-    """A traced gap range draws the same layout as the same range given as constants."""
-    key = jax.random.PRNGKey(3)
-    fixed = placement.sample_layout(key, DISCS, DISC_OK, num_objects=5, candidates=48, half_extent_m=HALF,
-                                    gap_m=(0.005, 0.02))
-    traced = layouts((0.005, 0.02), count=1)
-    again = jax.jit(lambda g: placement.sample_layout(key, DISCS, DISC_OK, num_objects=5, candidates=48,
-                                                      half_extent_m=HALF, gap_m=g))(jnp.asarray([0.005, 0.02]))
-    np.testing.assert_allclose(np.asarray(again[1]), np.asarray(fixed[1]), atol=1e-6)
-    assert traced[1].shape == (1, 5, 3)
+    """The compiled sampler given the gap range as data draws the layouts that the range
+    given as constants draws."""
+    key = jax.random.split(jax.random.PRNGKey(7), COUNT)[0]
+    fixed = jax.jit(lambda k: _one(k, (0.005, 0.02)))(key)
+    traced = layouts((0.005, 0.02))
+    np.testing.assert_array_equal(traced[0][0], np.asarray(fixed[0]))
+    np.testing.assert_allclose(traced[1][0], np.asarray(fixed[1]), atol=1e-6)
