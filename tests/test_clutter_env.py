@@ -209,13 +209,14 @@ def test_full_cycle_success_removes_the_object(cycle_results):
 
 
 @pytest.mark.slow
-def test_pads_free_sees_a_known_obstacle_under_one_pad(dense_env):
+def test_pads_free_sees_a_known_obstacle_under_one_pad():
     """A 50 mm red block at the origin, a green box 12 mm beside it along +x. Closing along
     x at a 70 mm opening, the right pad (37-44 mm out) lands in the box; closing along y
-    both pads land on the table."""
-    env = dense_env
+    both pads land on the table. (An exp1 env: its slots carry fewer template geoms, so the
+    collision program compiles faster.)"""
+    env = envs.make("ur5_clutter", object_set="exp1", num_objects=5, image_width=64, image_height=48)
     names = list(env.object_names)
-    slot_object = np.array([names.index(n) for n in ("red_block", "green_box", "apple", "plum", "spoon")])
+    slot_object = np.array([names.index(n) for n in ("red_block", "green_box", "apple", "plum", "board_eraser")])
     poses = np.array([[0.0, 0.0, 0.0], [0.025 + 0.012 + 0.045, 0.0, 0.0], [-0.15, 0.1, 0.0], [-0.15, -0.1, 0.0], [0.1, -0.11, 0.0]])
     # One program for the three questions (arranging and checking both run MJX's collision
     # detection: compiled together, it is compiled once).
