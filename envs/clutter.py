@@ -485,20 +485,27 @@ class ClutterEnv:
             return depth, seg
         return self.perceive(depth, seg, key)
 
-    def perceive(self, depth, seg, key):
+    def sensing_params(self) -> sensing.SensingParams:
+        """The sensor models' numeric parameters of this env's config, as data for
+        :meth:`perceive` (the evaluation passes them to its compiled program)."""
+        return sensing.sensing_params(self.depth_model, self.segmentation_model)
+
+    def perceive(self, depth, seg, key, params: sensing.SensingParams | None = None):
         """Exact images (from :meth:`observe` without a key) -> what the sensors report: the
         depth noise and holes (``depth_noise_std_m``, ``depth_hole_fraction``), with
         ``depth_model.enabled`` the stereo camera model, with ``segmentation_model.enabled``
-        the segmenter's errors (envs/sensing.py). Each off leaves its image as it was."""
+        the segmenter's errors (envs/sensing.py). Each off leaves its image as it was.
+        ``params``: the models' numeric parameters (may be traced; default the config's)."""
         k, c = self.intrinsics, self.config
+        params = self.sensing_params() if params is None else params
         if c.depth_noise_std_m > 0 or c.depth_hole_fraction > 0:
             kn, kh = jax.random.split(key)
             depth = depth + c.depth_noise_std_m * jax.random.normal(kn, depth.shape)
             depth = jnp.where(jax.random.uniform(kh, depth.shape) < c.depth_hole_fraction, 0.0, depth)
         if self.depth_model.enabled:
-            depth = sensing.realsense_depth(depth, jax.random.fold_in(key, 1), float(k.fx), self.depth_model)
+            depth = sensing.realsense_depth(depth, jax.random.fold_in(key, 1), float(k.fx), self.depth_model, params)
         if self.segmentation_model.enabled:
-            seg = sensing.segmentation_errors(seg, jax.random.fold_in(key, 2), int(c.num_objects), self.segmentation_model)
+            seg = sensing.segmentation_errors(seg, jax.random.fold_in(key, 2), int(c.num_objects), self.segmentation_model, params)
         return depth.astype(jnp.float32), seg
 
     @full_precision

@@ -24,6 +24,7 @@ process 0 writes the outputs.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import itertools
 import json
@@ -38,6 +39,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from envs import clutter, objects, protocols, report
+from envs import sensing as sensing_lib
 from envs import grasp_execution as ge
 from idt_jax import planner
 from idt_jax import policies as policies_lib
@@ -96,11 +98,12 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
 
 def make_runner(env: clutter.ClutterEnv, config):
     """-> run_chunk(keys (B, 2) uint32, method_index (B,) int, object_mask (B, n_objects)
-    bool, arm, gap_m) -> Episode with leading B. Each world has its own method and object
-    set, so one call can hold the scenes of every (experiment, method) cell. ``arm``: a
-    :class:`grasp_execution.ArmModel`; ``gap_m``: (2,) the scenes' gap range, metres. Both
-    are data, not part of the compiled program: one compilation serves every arm model and
-    density.
+    bool, arm, gap_m, sensing) -> Episode with leading B. Each world has its own method and
+    object set, so one call can hold the scenes of every (experiment, method) cell. ``arm``:
+    a :class:`grasp_execution.ArmModel`; ``gap_m``: (2,) the scenes' gap range, metres;
+    ``sensing``: the sensor models' numeric parameters (:class:`sensing.SensingParams`).
+    All three are data, not part of the compiled program: one compilation serves every arm
+    model, density and sensor-error level.
 
     B must be a multiple of the local device count."""
     for m in config.policy_modules:
@@ -111,15 +114,15 @@ def make_runner(env: clutter.ClutterEnv, config):
     mesh = Mesh(np.asarray(jax.devices()), ("worlds",))
     vmap_worlds = int(config.vmap_worlds)
 
-    def local(keys, method_index, object_mask, arm, gap_m):
-        one = lambda world: episode(env, policies, world[1], world[0], world[2], arm, gap_m)
+    def local(keys, method_index, object_mask, arm, gap_m, sensing):
+        one = lambda world: episode(env, policies, world[1], world[0], world[2], arm, gap_m, sensing)
         worlds = (keys, method_index, object_mask)
         if vmap_worlds == 1:
             return jax.lax.map(one, worlds)
         return jax.lax.map(one, worlds, batch_size=vmap_worlds or keys.shape[0])
 
     worlds = P("worlds")
-    sharded = jax.shard_map(local, mesh=mesh, in_specs=(worlds, worlds, worlds, P(), P()), out_specs=worlds, check_vma=False)
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(worlds, worlds, worlds, P(), P(), P()), out_specs=worlds, check_vma=False)
     run = jax.jit(sharded)
     world_sharding = NamedSharding(mesh, worlds)
     compiled = []
@@ -132,9 +135,9 @@ def make_runner(env: clutter.ClutterEnv, config):
             return jax.make_array_from_process_local_data(world_sharding, x)
         return jax.device_put(x, world_sharding)
 
-    def run_chunk(keys, method_index, object_mask, arm, gap_m):
+    def run_chunk(keys, method_index, object_mask, arm, gap_m, sensing):
         args = (put(keys), put(np.asarray(method_index, np.int32)), put(np.asarray(object_mask, bool)), arm,
-                jnp.asarray(gap_m, jnp.float32))
+                jnp.asarray(gap_m, jnp.float32), sensing)
         t = time.perf_counter()
         if not compiled:
             compiled.append(run.lower(*args).compile())
@@ -225,12 +228,18 @@ _RUNNERS: dict = {}
 
 def _without_runtime_data(env_config) -> str:
     """The env config as JSON without what the compiled runner takes as data: the arm
-    model's fields and the scenes' gap range."""
+    model's fields, the scenes' gap range and the sensor models' numeric parameters."""
     c = json.loads(env_config.to_json())
     for name in ge.ARM_FIELDS:
         c["schedule"].pop(name, None)
     c.pop("gap_m", None)
+    for group in ("depth_model", "segmentation_model"):
+        for name in SENSING_FIELDS:
+            c.get(group, {}).pop(name, None)
     return json.dumps(c, sort_keys=True)
+
+
+SENSING_FIELDS = tuple(f.name for f in dataclasses.fields(sensing_lib.SensingParams))
 
 
 def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None):
@@ -242,7 +251,8 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     compiles each distinct setting once. The arm model (``schedule.stop`` and its limits)
     is an argument of the compiled runner, not part of it: settings that differ only there
     (``configs/eval_paper_arms.py``) share one compilation; so do settings that differ only
-    in the scenes' gap range (``gap_m``, ``configs/eval_density.py``)."""
+    in the scenes' gap range (``gap_m``, ``configs/eval_density.py``) or in the sensor
+    models' numbers (``SENSING_FIELDS``; the models' ``enabled`` flags are compiled in)."""
     cache = _RUNNERS if cache is None else cache
     env = make_env(config, setting)
     arm = env.schedule.arm()
@@ -274,7 +284,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         keys = np.stack([keys_of[cells[c][0]][s] for c, s in padded])
         methods = np.asarray([cells[c][2] for c, _ in padded], np.int32)
         object_masks = np.stack([masks[cells[c][1]] for c, _ in padded])
-        episode = run_chunk(keys, methods, object_masks, arm, env.gap_m)
+        episode = run_chunk(keys, methods, object_masks, arm, env.gap_m, env.sensing_params())
         t_host = time.perf_counter()
         i = 0
         for c, run in itertools.groupby(items, key=lambda item: item[0]):  # consecutive worlds of one cell

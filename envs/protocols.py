@@ -136,9 +136,10 @@ def reset_key(protocol: str, key):
 
 
 def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None,
-                  gap_m=None) -> Episode:
+                  gap_m=None, sensing=None) -> Episode:
     """One scene of the ``paper`` protocol; ``num_objects`` attempts. ``arm``: as in
-    :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`."""
+    :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`;
+    ``sensing``: as in :meth:`ClutterEnv.perceive`."""
     n = int(env.config.num_objects)
     k_reset, k_order, k_steps = _episode_keys("paper", key)
     state = env.reset(k_reset, object_mask, gap_m)
@@ -149,7 +150,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         k_obs, k_policy = jax.random.split(k)
         present = state.present[target - 1]
         depth, seg_exact = env.observe(state)
-        depth, seg = env.perceive(depth, seg_exact, k_obs)
+        depth, seg = env.perceive(depth, seg_exact, k_obs, sensing)
         visible = jnp.any(seg_exact == target)
         attempted = present & visible
         grasp = _choose(policies, method_index, depth, _target_mask(env, seg_exact, seg, target), k_policy)
@@ -162,9 +163,10 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
 
 
 def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None,
-                  gap_m=None) -> Episode:
+                  gap_m=None, sensing=None) -> Episode:
     """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries.
-    ``arm``: as in :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`."""
+    ``arm``: as in :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`;
+    ``sensing``: as in :meth:`ClutterEnv.perceive`."""
     n = int(env.config.num_objects)
     max_attempts = 2 * n + 1
     k_reset, k_steps = _episode_keys("clear", key)
@@ -173,7 +175,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     def attempt(carry, k):
         state, failures, done = carry
         k_obs, k_policy = jax.random.split(k)
-        depth, seg = env.perceive(*env.observe(state), k_obs)
+        depth, seg = env.perceive(*env.observe(state), k_obs, sensing)
         grasp = _choose(policies, method_index, depth, seg, k_policy)
         attempted = ~done & grasp.valid
         new_state, info = env.execute_grasp(state, grasp, arm=arm)

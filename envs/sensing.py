@@ -49,6 +49,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+from flax import struct
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,13 +85,15 @@ class DepthModel:
             raise ValueError(f"depth_model.max_shadow_px must be >= 1, got {self.max_shadow_px!r}")
 
 
-def axial_noise_std(z, focal_px: float, model: DepthModel):
+def axial_noise_std(z, focal_px: float, model: DepthModel):  # the formula realsense_depth draws with
     """RMS depth error at depth ``z`` (metres): z^2 * subpixel / (f * B)."""
     return z * z * model.subpixel / (focal_px * model.baseline_m)
 
 
-def shadow_mask(depth, focal_px: float, model: DepthModel):
-    """(H, W) bool: pixels the second imager (``baseline_m`` towards +u) cannot see."""
+def shadow_mask(depth, focal_px: float, model: DepthModel, baseline_m=None):
+    """(H, W) bool: pixels the second imager (``baseline_m`` towards +u, default the
+    model's; may be traced) cannot see."""
+    baseline_m = model.baseline_m if baseline_m is None else baseline_m
     valid = depth > 0
     inv = jnp.where(valid, 1.0 / jnp.where(valid, depth, 1.0), 0.0)
     shadowed = jnp.zeros(depth.shape, bool)
@@ -99,33 +102,64 @@ def shadow_mask(depth, focal_px: float, model: DepthModel):
         if k >= width:
             break
         near = jnp.pad(inv[:, k:], ((0, 0), (0, k)))  # the pixel k columns towards +u
-        shadowed |= valid & (focal_px * model.baseline_m * (near - inv) >= k)
+        shadowed |= valid & (focal_px * baseline_m * (near - inv) >= k)
     return shadowed
 
 
-def edge_mask(depth, model: DepthModel):
-    """(H, W) bool: pixels with a 4-neighbour more than ``edge_jump_m`` away in depth."""
+def edge_mask(depth, edge_jump_m):
+    """(H, W) bool: pixels with a 4-neighbour more than ``edge_jump_m`` (metres; may be
+    traced) away in depth."""
     p = jnp.pad(depth, 1, mode="edge")
     centre = p[1:-1, 1:-1]
     jumps = [jnp.abs(centre - p[1:-1, :-2]), jnp.abs(centre - p[1:-1, 2:]), jnp.abs(centre - p[:-2, 1:-1]),
              jnp.abs(centre - p[2:, 1:-1])]
-    return (depth > 0) & (jnp.max(jnp.stack(jumps), 0) > model.edge_jump_m)
+    return (depth > 0) & (jnp.max(jnp.stack(jumps), 0) > edge_jump_m)
 
 
-def realsense_depth(depth, key, focal_px: float, model: DepthModel = DepthModel()):
+@struct.dataclass
+class SensingParams:
+    """The sensor models' numeric parameters as data (traced arrays under ``jit``): a sweep
+    over them shares one compiled program. Same meaning and units as the fields of
+    :class:`DepthModel` and :class:`SegmentationModel` of the same names; the models' flags
+    and loop bounds (``enabled``, ``shadow``, ``max_shadow_px``, ``merge_gap_px``) stay
+    static."""
+
+    subpixel: jax.Array
+    baseline_m: jax.Array
+    edge_jump_m: jax.Array
+    edge_dropout: jax.Array
+    quantum_m: jax.Array
+    grow_px: jax.Array
+    merge_prob: jax.Array
+    miss_prob: jax.Array
+    miss_area_px: jax.Array
+
+
+def sensing_params(depth_model: DepthModel, segmentation_model=None) -> SensingParams:
+    seg = SegmentationModel() if segmentation_model is None else segmentation_model
+    f = lambda x: jnp.asarray(x, jnp.float32)
+    i = lambda x: jnp.asarray(x, jnp.int32)
+    return SensingParams(
+        subpixel=f(depth_model.subpixel), baseline_m=f(depth_model.baseline_m), edge_jump_m=f(depth_model.edge_jump_m),
+        edge_dropout=f(depth_model.edge_dropout), quantum_m=f(depth_model.quantum_m), grow_px=i(seg.grow_px),
+        merge_prob=f(seg.merge_prob), miss_prob=f(seg.miss_prob), miss_area_px=i(seg.miss_area_px),
+    )
+
+
+def realsense_depth(depth, key, focal_px: float, model: DepthModel = DepthModel(), params: SensingParams | None = None):
     """A ray-cast depth image (H, W) metres (0 = no return) -> what a D4xx would report:
-    shadowed and dropped edge pixels 0, the rest with axial noise, quantised."""
+    shadowed and dropped edge pixels 0, the rest with axial noise, quantised. ``params``
+    (default: ``model``'s) may be traced; a term whose parameter is 0 leaves the image as
+    it was."""
+    p = sensing_params(model) if params is None else params
     k_edge, k_noise = jax.random.split(key)
-    out = depth
     holes = depth <= 0
     if model.shadow:
-        holes |= shadow_mask(depth, focal_px, model)
-    if model.edge_dropout > 0:
-        holes |= edge_mask(depth, model) & (jax.random.uniform(k_edge, depth.shape) < model.edge_dropout)
-    if model.subpixel > 0:
-        out = out + axial_noise_std(depth, focal_px, model) * jax.random.normal(k_noise, depth.shape)
-    if model.quantum_m > 0:
-        out = jnp.round(out / model.quantum_m) * model.quantum_m
+        holes |= shadow_mask(depth, focal_px, model, p.baseline_m)
+    holes |= edge_mask(depth, p.edge_jump_m) & (jax.random.uniform(k_edge, depth.shape) < p.edge_dropout)
+    out = depth + depth * depth * p.subpixel / (focal_px * p.baseline_m) * jax.random.normal(k_noise, depth.shape)
+    q = jnp.where(p.quantum_m > 0, p.quantum_m, 1.0)
+    out = jnp.where(p.quantum_m > 0, jnp.round(out / q) * q, out)
     return jnp.where(holes, 0.0, out).astype(depth.dtype)
 
 
@@ -166,15 +200,22 @@ def _shifts(image, fill):
     return jnp.stack([p[1 + dv:1 + dv + h, 1 + du:1 + du + w] for dv in (-1, 0, 1) for du in (-1, 0, 1) if dv or du])
 
 
-def grow_labels(seg, steps: int):
-    """Each mask grown by ``steps`` pixels into the table (label 0); negative shrinks."""
-    for _ in range(abs(int(steps))):
-        if steps > 0:
-            seg = jnp.where(seg == 0, jnp.max(_shifts(seg, 0), axis=0), seg)
-        else:  # a pixel stays only when its 8 neighbours hold its label (the image edge counts as inside)
-            inside = jnp.all((_shifts(seg, -1) == seg) | (_shifts(seg, -1) == -1), axis=0)
-            seg = jnp.where(inside, seg, 0)
-    return seg
+def _grow_once(seg):
+    return jnp.where(seg == 0, jnp.max(_shifts(seg, 0), axis=0), seg)
+
+
+def _shrink_once(seg):
+    # A pixel stays only when its 8 neighbours hold its label (the image edge counts as inside).
+    around = _shifts(seg, -1)
+    return jnp.where(jnp.all((around == seg) | (around == -1), axis=0), seg, 0)
+
+
+def grow_labels(seg, steps):
+    """Each mask grown by ``steps`` pixels into the table (label 0); negative shrinks.
+    ``steps`` may be traced (a loop of that many 3 x 3 steps)."""
+    steps = jnp.asarray(steps, jnp.int32)
+    step = lambda _, s: jnp.where(steps > 0, _grow_once(s), _shrink_once(s))
+    return jax.lax.fori_loop(0, jnp.abs(steps), step, seg)
 
 
 def _near(mask, steps: int):
@@ -184,25 +225,23 @@ def _near(mask, steps: int):
     return mask
 
 
-def segmentation_errors(seg, key, max_label: int, model: SegmentationModel):
+def segmentation_errors(seg, key, max_label: int, model: SegmentationModel, params: SensingParams | None = None):
     """A label image (H, W) int32 (0 = table, 1..``max_label`` = instances) -> the one a
-    segmenter with ``model``'s errors would report (same shape and ids)."""
+    segmenter with ``model``'s errors would report (same shape and ids). ``params``
+    (default: ``model``'s) may be traced; an error whose parameter is 0 changes nothing."""
+    p = sensing_params(DepthModel(), model) if params is None else params
     labels = jnp.arange(1, max_label + 1)
     k_miss, k_merge, k_pick = jax.random.split(key, 3)
-    if model.miss_prob > 0 and model.miss_area_px > 0:
-        area = jnp.sum(seg[None] == labels[:, None, None], axis=(1, 2))
-        missed = (area > 0) & (area < model.miss_area_px) & (jax.random.uniform(k_miss, (max_label,)) < model.miss_prob)
-        seg = jnp.where(jnp.any(missed[:, None, None] & (seg[None] == labels[:, None, None]), axis=0), 0, seg)
-    if model.merge_prob > 0:
-        merges = jax.random.uniform(k_merge, (max_label,)) < model.merge_prob
-        picks = jax.random.uniform(k_pick, (max_label, max_label))
-        for i in range(max_label):  # in id order: an absorbed instance absorbs nothing more
-            own = seg == i + 1
-            near = _near(own, int(model.merge_gap_px) + 1)
-            touching = jnp.any((near[None] & (seg[None] == labels[:, None, None])), axis=(1, 2)) & (labels != i + 1)
-            chosen = jnp.argmax(jnp.where(touching, picks[i], -1.0)) + 1
-            absorb = merges[i] & jnp.any(own) & jnp.any(touching)
-            seg = jnp.where(absorb & (seg == chosen), i + 1, seg)
-    if model.grow_px:
-        seg = grow_labels(seg, int(model.grow_px))
-    return seg.astype(jnp.int32)
+    area = jnp.sum(seg[None] == labels[:, None, None], axis=(1, 2))
+    missed = (area > 0) & (area < p.miss_area_px) & (jax.random.uniform(k_miss, (max_label,)) < p.miss_prob)
+    seg = jnp.where(jnp.any(missed[:, None, None] & (seg[None] == labels[:, None, None]), axis=0), 0, seg)
+    merges = jax.random.uniform(k_merge, (max_label,)) < p.merge_prob
+    picks = jax.random.uniform(k_pick, (max_label, max_label))
+    for i in range(max_label):  # in id order: an absorbed instance absorbs nothing more
+        own = seg == i + 1
+        near = _near(own, int(model.merge_gap_px) + 1)
+        touching = jnp.any((near[None] & (seg[None] == labels[:, None, None])), axis=(1, 2)) & (labels != i + 1)
+        chosen = jnp.argmax(jnp.where(touching, picks[i], -1.0)) + 1
+        absorb = merges[i] & jnp.any(own) & jnp.any(touching)
+        seg = jnp.where(absorb & (seg == chosen), i + 1, seg)
+    return grow_labels(seg, p.grow_px).astype(jnp.int32)

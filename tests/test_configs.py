@@ -47,3 +47,40 @@ def test_density_sweep_takes_the_levels_to_run():
     for bad in ("7", "a"):
         with pytest.raises(ValueError, match="indices into"):
             density.get_config(bad)
+
+
+def test_sweeps_over_runtime_data_share_one_compiled_runner():
+    """The arm model, the gap range and the sensor models' numbers are data of the compiled
+    evaluation runner: env configs that differ only there have one signature; an enabled
+    flag or an image size makes another."""
+    from envs import evaluation
+
+    sig = lambda **kw: evaluation._without_runtime_data(_env_config(**kw))
+    base = sig()
+    assert sig(gap_m="sparse") == base
+    assert sig(schedule={"stop": "none"}) == base
+    assert sig(depth_model={"subpixel": 0.2}, segmentation_model={"grow_px": 2, "merge_prob": 0.5}) == base
+    assert sig(segmentation_model={"enabled": True}) != base
+    assert sig(image_width=64) != base
+
+
+def _env_config(**overrides):
+    from envs import clutter
+
+    c = clutter.default_config()
+    for k, v in overrides.items():
+        if isinstance(v, dict):
+            for kk, vv in v.items():
+                c[k][kk] = vv
+        else:
+            c[k] = v
+    return c
+
+
+def test_sensing_sweep_enables_its_model_and_sweeps_one_field():
+    sensing = importlib.import_module("configs.eval_sensing")
+    c = sensing.get_config("grow")
+    assert c.env.segmentation_model["enabled"] and [s["segmentation_model"]["grow_px"] for s in c.sweep] == [-2, -1, 0, 1, 2]
+    assert sensing.get_config("miss").env.segmentation_model["miss_area_px"] == 400
+    with pytest.raises(ValueError, match="axis must be one of"):
+        sensing.get_config("blur")

@@ -79,9 +79,9 @@ def test_merge_joins_a_near_neighbour_and_not_a_far_one():
 def test_merge_rate_follows_its_probability():
     seg = jnp.asarray(boxes((20, 30), (5, 15, 2, 12), (5, 15, 13, 24)))
     run = jax.jit(jax.vmap(lambda k: sensing.segmentation_errors(seg, k, 2, model(merge_prob=0.3))))
-    out = np.asarray(run(jax.random.split(KEY, 2000)))
+    out = np.asarray(run(jax.random.split(KEY, 1000)))
     merged = np.mean([len(np.unique(o)) == 2 for o in out])
-    assert abs(merged - (1 - 0.7 ** 2)) < 0.04  # either of the two may absorb the other
+    assert abs(merged - (1 - 0.7 ** 2)) < 0.05  # either of the two may absorb the other (3 sigma)
 
 
 def test_a_small_object_is_missed_and_a_large_one_is_not():
@@ -145,3 +145,16 @@ def test_a_merged_mask_plans_on_the_merged_blob():
         assert bool(got.valid) == bool(want.valid)
         np.testing.assert_allclose([got.u, got.v, got.angle, got.width], [want.u, want.v, want.angle, want.width])
         assert abs(float(got.u) - float(alone.u)) > 10  # the blob's grasp, not the block's own
+
+
+def test_the_parameters_are_data_of_one_compiled_program():
+    """One jitted function, the error levels passed in as data: each level gives the image
+    that the model with those numbers compiled in gives."""
+    seg = jnp.asarray(boxes((30, 40), (4, 14, 3, 15), (6, 20, 16, 30), (22, 25, 5, 8)))
+    base = model(merge_gap_px=2)
+    run = jax.jit(lambda p: sensing.segmentation_errors(seg, KEY, 3, base, p))
+    for levels in (dict(grow_px=2), dict(grow_px=-1), dict(merge_prob=1.0), dict(miss_prob=1.0, miss_area_px=20)):
+        fixed = model(merge_gap_px=2, **levels)
+        got = run(sensing.sensing_params(sensing.DepthModel(), fixed))
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(sensing.segmentation_errors(seg, KEY, 3, fixed)))
+    assert run._cache_size() == 1

@@ -71,7 +71,7 @@ def test_edge_dropout_only_near_depth_jumps():
     depth = box_on_table()
     model = only(edge_dropout=0.5)
     holes = np.mean([np.asarray(sensing.realsense_depth(depth, jax.random.PRNGKey(s), F, model)) == 0 for s in range(20)], 0)
-    edges = np.asarray(sensing.edge_mask(depth, model))
+    edges = np.asarray(sensing.edge_mask(depth, model.edge_jump_m))
     assert edges.sum() == (4 * 20 - 4) + 4 * 20  # the box's own outline and the table ring around it (no corners)
     assert abs(holes[edges].mean() - 0.5) < 0.05
     assert holes[~edges].max() == 0.0
@@ -85,3 +85,17 @@ def test_no_return_stays_zero_and_bad_parameters_are_refused():
         sensing.DepthModel(edge_dropout=1.5)
     with pytest.raises(ValueError, match="max_shadow_px"):
         sensing.DepthModel(max_shadow_px=0)
+
+
+def test_the_parameters_are_data_of_one_compiled_program():
+    """The depth model's numbers passed in as data give the images of the model with those
+    numbers compiled in, from one compilation."""
+    rng = np.random.default_rng(1)
+    depth = jnp.asarray(np.where(rng.random((24, 32)) < 0.3, 0.55, 0.65), jnp.float32)
+    base = sensing.DepthModel(enabled=True)
+    run = jax.jit(lambda p: sensing.realsense_depth(depth, KEY, F, base, p))
+    for levels in (dict(), dict(subpixel=0.2), dict(edge_dropout=1.0, quantum_m=0.0), dict(baseline_m=0.1)):
+        fixed = sensing.DepthModel(enabled=True, **levels)
+        got = run(sensing.sensing_params(fixed))
+        np.testing.assert_allclose(np.asarray(got), np.asarray(sensing.realsense_depth(depth, KEY, F, fixed)), atol=1e-6)
+    assert run._cache_size() == 1
