@@ -55,6 +55,7 @@ def test_bad_gaps_are_refused(bad):
         clutter.gap_range(bad)
 
 
+@pytest.mark.slow  # compiles the vmapped sampler (~10 s)
 @pytest.mark.parametrize("preset", ["packed", "loose", "sparse"])
 def test_each_object_keeps_a_gap_in_the_preset_range(preset):
     lo, hi = clutter.DENSITY_PRESETS[preset]
@@ -68,6 +69,7 @@ def test_each_object_keeps_a_gap_in_the_preset_range(preset):
     assert abs(np.median(good) - (lo + hi) / 2) < (hi - lo) / 2 + 2e-3
 
 
+@pytest.mark.slow
 def test_the_gap_is_data_of_one_compiled_sampler():
     """The compiled sampler given the gap range as data draws the layouts that the range
     given as constants draws."""

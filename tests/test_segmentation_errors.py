@@ -76,6 +76,7 @@ def test_merge_joins_a_near_neighbour_and_not_a_far_one():
     np.testing.assert_array_equal(np.asarray(never), seg)
 
 
+@pytest.mark.slow  # 1,000 draws under vmap
 def test_merge_rate_follows_its_probability():
     seg = jnp.asarray(boxes((20, 30), (5, 15, 2, 12), (5, 15, 13, 24)))
     run = jax.jit(jax.vmap(lambda k: sensing.segmentation_errors(seg, k, 2, model(merge_prob=0.3))))
