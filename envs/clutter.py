@@ -200,6 +200,7 @@ class ClutterEnv:
             c.object_set if isinstance(c.object_set, str) else tuple(c.object_set)
         )
         self._validate(c)
+        self.gap_m = gap_range(c.gap_m)  # (min, max) metres; raises on a bad preset or range
         specs = [objects.OBJECTS[n] for n in self.object_names]
         physics = scene.PhysicsOptions(**c.physics.to_dict())
         self.schedule = ge.GraspSchedule(**c.schedule.to_dict())
@@ -283,7 +284,6 @@ class ClutterEnv:
                 f"{n} objects of {c.object_set!r} do not fit in a {2 * hx:.2f} x {2 * hy:.2f} m workspace; "
                 "enlarge workspace_half_extent_m or use fewer objects"
             )
-        self.gap_m = gap_range(c.gap_m)
         if c.image_width < 8 or c.image_height < 8:
             raise ValueError("image_width and image_height must be >= 8")
         if not 0 <= c.depth_hole_fraction < 1 or c.depth_noise_std_m < 0:

@@ -85,8 +85,9 @@ class DepthModel:
             raise ValueError(f"depth_model.max_shadow_px must be >= 1, got {self.max_shadow_px!r}")
 
 
-def axial_noise_std(z, focal_px: float, model: DepthModel):  # the formula realsense_depth draws with
-    """RMS depth error at depth ``z`` (metres): z^2 * subpixel / (f * B)."""
+def axial_noise_std(z, focal_px: float, model):
+    """RMS depth error at depth ``z`` (metres): z^2 * subpixel / (f * B); ``model`` a
+    :class:`DepthModel` or :class:`SensingParams` (traced)."""
     return z * z * model.subpixel / (focal_px * model.baseline_m)
 
 
@@ -157,7 +158,7 @@ def realsense_depth(depth, key, focal_px: float, model: DepthModel = DepthModel(
     if model.shadow:
         holes |= shadow_mask(depth, focal_px, model, p.baseline_m)
     holes |= edge_mask(depth, p.edge_jump_m) & (jax.random.uniform(k_edge, depth.shape) < p.edge_dropout)
-    out = depth + depth * depth * p.subpixel / (focal_px * p.baseline_m) * jax.random.normal(k_noise, depth.shape)
+    out = depth + axial_noise_std(depth, focal_px, p) * jax.random.normal(k_noise, depth.shape)
     q = jnp.where(p.quantum_m > 0, p.quantum_m, 1.0)
     out = jnp.where(p.quantum_m > 0, jnp.round(out / q) * q, out)
     return jnp.where(holes, 0.0, out).astype(depth.dtype)
@@ -232,9 +233,10 @@ def segmentation_errors(seg, key, max_label: int, model: SegmentationModel, para
     p = sensing_params(DepthModel(), model) if params is None else params
     labels = jnp.arange(1, max_label + 1)
     k_miss, k_merge, k_pick = jax.random.split(key, 3)
-    area = jnp.sum(seg[None] == labels[:, None, None], axis=(1, 2))
+    instances = seg[None] == labels[:, None, None]  # (max_label, H, W)
+    area = jnp.sum(instances, axis=(1, 2))
     missed = (area > 0) & (area < p.miss_area_px) & (jax.random.uniform(k_miss, (max_label,)) < p.miss_prob)
-    seg = jnp.where(jnp.any(missed[:, None, None] & (seg[None] == labels[:, None, None]), axis=0), 0, seg)
+    seg = jnp.where(jnp.any(missed[:, None, None] & instances, axis=0), 0, seg)
     merges = jax.random.uniform(k_merge, (max_label,)) < p.merge_prob
     picks = jax.random.uniform(k_pick, (max_label, max_label))
     for i in range(max_label):  # in id order: an absorbed instance absorbs nothing more
