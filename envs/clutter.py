@@ -157,6 +157,9 @@ class StepInfo:
     # nothing in the scene (grasp_execution.make_pad_check).
     pads_free: jax.Array
     pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
+    # ``execute_grasp(..., record=True)`` only: (n_control, nq) qpos after each control step
+    # of the attempt (the arm's motion before it goes home; for videos).
+    qpos_trace: jax.Array | tuple = ()
 
 
 PHYSICS_IMPLS = ("auto", "jax", "warp")
@@ -220,6 +223,7 @@ class ClutterEnv:
         self._slot_geoms = np.asarray(self.model.body_geomadr)[list(self.handles.object_body)][:, None] + np.arange(n_template)
         self._slot_dofs = np.asarray(self.handles.object_dof)[:, None] + np.arange(6)
         self._execute = ge.make_grasp_executor(self.mx, self.handles, self.schedule)
+        self._execute_recorded = ge.make_grasp_executor(self.mx, self.handles, self.schedule, record="qpos")
         self._pads_free = ge.make_pad_check(self.mx, self.handles, self.schedule)
         self.intrinsics = camera_lib.Intrinsics().scaled(c.image_width, c.image_height)
         self.T_world_camera = camera_lib.look_down_extrinsics(jnp.array([0.0, 0.0, c.camera_height_m]))
@@ -538,13 +542,17 @@ class ClutterEnv:
         return free, jnp.where(free, -1, hit).astype(jnp.int32)
 
     @full_precision
-    def execute_grasp(self, state: State, grasp: planner_lib.Grasp, target_slot=None, arm: ge.ArmModel | None = None):
+    def execute_grasp(
+        self, state: State, grasp: planner_lib.Grasp, target_slot=None, arm: ge.ArmModel | None = None, record: bool = False
+    ):
         """Executes ``grasp``; target = the object under the grasp centre unless given.
 
         -> (new state, StepInfo). A success parks the target; the arm returns home and the
         scene settles for ``after_attempt_settle_s``. ``arm``: the arm model
         (:class:`grasp_execution.ArmModel`), default this env's ``schedule.arm()``; passed
         as an argument of a jitted function it switches the arm without recompiling.
+        ``record`` (static): also return the attempt's qpos after every control step
+        (``StepInfo.qpos_trace``, for videos).
         """
         if target_slot is None:
             target_slot = self.slot_at_pixel(state, grasp.u, grasp.v)
@@ -555,7 +563,8 @@ class ClutterEnv:
         command = self.grasp_command(grasp)
         model = self.world_model(state.slot_object)
         pads_free, pads_hit = self.pads_free(state, command, model)
-        d_after, info = self._execute(state.data, command, target, model=model, arm=arm)
+        execute = self._execute_recorded if record else self._execute
+        d_after, info = execute(state.data, command, target, model=model, arm=arm)
         attempted = grasp.valid
         # Data.where, not a tree_map: under MJX-Warp the contact pool is shared by all worlds.
         d = state.data.where(attempted, d_after)
@@ -605,6 +614,7 @@ class ClutterEnv:
             tcp=jnp.stack([command.x, command.y, command.z]),
             pads_free=pads_free,
             pads_hit=pads_hit,
+            qpos_trace=info.trace if record else (),
         )
         return new_state, step_info
 

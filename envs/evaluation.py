@@ -38,7 +38,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from envs import clutter, objects, protocols, report
+from envs import clutter, objects, protocols, report, video
 from envs import sensing as sensing_lib
 from envs import grasp_execution as ge
 from idt_jax import planner
@@ -60,6 +60,10 @@ def default_config() -> ml_collections.ConfigDict:
     c.worlds_per_device = 1024
     c.vmap_worlds = 0  # worlds vmapped together inside a device (0 = all, 1 = one by one)
     c.figure_scenes = 3  # scenes drawn in grasps.png (0 = no figure)
+    # Clips (videos/*.gif, envs/video.py) of each method's first K attempts and of its first
+    # K per failure reason, in the last setting (0 = none; each scene filmed is replayed).
+    c.videos = 0
+    c.video_size = (320, 240)  # (width, height) pixels of each of a clip's two views
     # Clutter env overrides (envs.clutter.default_config); object_set is set to the union
     # of the experiments' sets.
     c.env = ml_collections.ConfigDict(type_safe=False)
@@ -96,9 +100,24 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
     return clutter.make(**overrides)
 
 
+def _films(config) -> bool:
+    """Whether the runner records every attempt's motion (for ``config.videos`` clips)."""
+    return int(config.get("videos", 0)) > 0
+
+
+def _policies(env: clutter.ClutterEnv, config) -> tuple:
+    """The config's methods as policies of ``env`` (index = the method index of a world)."""
+    for m in config.policy_modules:
+        importlib.import_module(m)
+    context = policies_lib.PolicyContext(env.planner_config(), int(env.config.num_objects))
+    return tuple(policies_lib.make(m, context) for m in config.methods)
+
+
 def make_runner(env: clutter.ClutterEnv, config):
     """-> run_chunk(keys (B, 2) uint32, method_index (B,) int, object_mask (B, n_objects)
-    bool, arm, gap_m, sensing) -> Episode with leading B. Each world has its own method and
+    bool, arm, gap_m, sensing) -> Episode with leading B (with ``config.videos`` > 0:
+    (Episode, (B, attempts, n_control, nq) qpos of every control step, the clips' source:
+    the evaluated attempts themselves, not a replay)). Each world has its own method and
     object set, so one call can hold the scenes of every (experiment, method) cell. ``arm``:
     a :class:`grasp_execution.ArmModel`; ``gap_m``: (2,) the scenes' gap range, metres;
     ``sensing``: the sensor models' numeric parameters (:class:`sensing.SensingParams`).
@@ -106,16 +125,14 @@ def make_runner(env: clutter.ClutterEnv, config):
     model, density and sensor-error level.
 
     B must be a multiple of the local device count."""
-    for m in config.policy_modules:
-        importlib.import_module(m)
-    context = policies_lib.PolicyContext(env.planner_config(), int(env.config.num_objects))
-    policies = tuple(policies_lib.make(m, context) for m in config.methods)
+    policies = _policies(env, config)
     episode = protocols.episode_fn(config.protocol)
     mesh = Mesh(np.asarray(jax.devices()), ("worlds",))
     vmap_worlds = int(config.vmap_worlds)
+    record = _films(config)
 
     def local(keys, method_index, object_mask, arm, gap_m, sensing):
-        one = lambda world: episode(env, policies, world[1], world[0], world[2], arm, gap_m, sensing)
+        one = lambda world: episode(env, policies, world[1], world[0], world[2], arm, gap_m, sensing, record=record)
         worlds = (keys, method_index, object_mask)
         if vmap_worlds == 1:
             return jax.lax.map(one, worlds)
@@ -242,9 +259,13 @@ def _without_runtime_data(env_config) -> str:
 SENSING_FIELDS = tuple(f.name for f in dataclasses.fields(sensing_lib.SensingParams))
 
 
-def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None):
+def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None, film=False):
     """Runs every experiment x method of one setting -> (env, trial rows, scenes/s, timings:
-    seconds compiling, on the devices, gathering results and building trial rows).
+    seconds compiling, on the devices, gathering results and building trial rows, clips).
+
+    ``film`` (with ``config.videos`` > 0): ``clips`` lists the trials
+    :class:`video.TrialPicker` picks, as (labels, row, slot_object, qpos (n_control, nq));
+    else it is empty.
 
     ``cache`` (a dict; default: this module's) reuses the compiled runner of an
     earlier setting or run that resolves to the same env and runner config, so a process
@@ -262,6 +283,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         tuple(config.policy_modules),
         config.protocol,
         int(config.vmap_worlds),
+        _films(config),
         jax.device_count(),
     )
     if signature not in cache:
@@ -278,28 +300,37 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     masks = {exp: np.asarray(env.object_mask(exp)) for exp in config.experiments}
     keys_of = {e: scene_keys(config.seed, e, 0, scenes) for e in range(len(config.experiments))}
     rows, t0, scenes_done, host_s = [], time.perf_counter(), 0, 0.0
+    picker = video.TrialPicker(int(config.videos)) if film and _films(config) else None
+    clips = []
     for start in range(0, len(work), chunk):
         items = work[start : start + chunk]
         padded = items + [items[-1]] * (chunk - len(items))  # to the compiled size; dropped below
         keys = np.stack([keys_of[cells[c][0]][s] for c, s in padded])
         methods = np.asarray([cells[c][2] for c, _ in padded], np.int32)
         object_masks = np.stack([masks[cells[c][1]] for c, _ in padded])
-        episode = run_chunk(keys, methods, object_masks, arm, env.gap_m, env.sensing_params())
+        out = run_chunk(keys, methods, object_masks, arm, env.gap_m, env.sensing_params())
+        episode, qpos = out if _films(config) else (out, None)
         t_host = time.perf_counter()
         i = 0
         for c, run in itertools.groupby(items, key=lambda item: item[0]):  # consecutive worlds of one cell
             n = len(list(run))
             _, exp, _, method = cells[c]
             part = jax.tree_util.tree_map(lambda x, i=i, n=n: x[i : i + n], episode)
-            rows += trial_rows(part, env, experiment=exp, method=method, first_scene=items[i][1], seed=config.seed,
-                               setting_index=setting_index)
+            new_rows = trial_rows(part, env, experiment=exp, method=method, first_scene=items[i][1], seed=config.seed,
+                                  setting_index=setting_index)
+            for r in new_rows if picker is not None else ():
+                labels = picker.offer(r)
+                if labels:
+                    world = i + r["scene"] - items[i][1]
+                    clips.append((labels, r, np.asarray(episode.slot_object[world]), np.asarray(qpos[world, r["attempt"]])))
+            rows += new_rows
             i += n
         host_s += time.perf_counter() - t_host
         scenes_done += len(items)
         if progress is not None:
             progress.update(len(items))
     timings = dict(run_chunk.timings, rows_s=host_s)  # cumulative over the settings sharing this runner
-    return env, rows, scenes_done / (time.perf_counter() - t0), timings
+    return env, rows, scenes_done / (time.perf_counter() - t0), timings, clips
 
 
 def validate_config(config):
@@ -308,6 +339,8 @@ def validate_config(config):
         value = config[name]
         if isinstance(value, bool) or not float(value).is_integer() or int(value) < 1:
             raise ValueError(f"eval config {name} must be an integer >= 1, got {value!r}")
+    if isinstance(config.get("videos", 0), bool) or int(config.get("videos", 0)) < 0:
+        raise ValueError(f"eval config videos must be an integer >= 0 (clips per method and reason), got {config.videos!r}")
     if isinstance(config.vmap_worlds, bool) or int(config.vmap_worlds) < 0:
         raise ValueError(f"eval config vmap_worlds must be >= 0 (0 = all of a device's worlds), got {config.vmap_worlds!r}")
     if config.protocol not in protocols.PROTOCOLS:
@@ -330,7 +363,8 @@ def run(config, progress_bar=True) -> dict:
     all_rows, summaries = [], []
     with tqdm(total=total, unit="scene", disable=not (progress_bar and is_main), desc="eval") as bar:
         for i, setting in enumerate(settings):
-            env, rows, rate, timings = evaluate_setting(config, setting, i, bar)
+            # Clips come from the last setting (the one ``grasps.png`` draws).
+            env, rows, rate, timings, clips = evaluate_setting(config, setting, i, bar, film=i == len(settings) - 1)
             summary = report.summarize(rows, config.protocol, env.object_names)
             summary["setting"] = dict(setting or {})
             summary["scenes_per_s"] = rate
@@ -349,6 +383,8 @@ def run(config, progress_bar=True) -> dict:
         config=json.loads(config.to_json()),
     )
     if is_main:
+        if clips:
+            result["videos"] = write_videos(env, clips, os.path.join(config.workdir, "videos"), tuple(config.video_size))
         _write_outputs(config, env, result, summaries, all_rows)
     return result
 
@@ -375,9 +411,39 @@ def _write_outputs(config, env, result, summaries, rows):
     with open(os.path.join(w, "summary.md"), "w") as f:
         f.write("\n".join(md) + "\n")
     report.success_plot(summaries[-1], os.path.join(w, "success.png"))
+    last = len(summaries) - 1  # the setting ``env`` belongs to
     if int(config.figure_scenes) > 0:
-        last = len(summaries) - 1  # the setting ``env`` belongs to
         grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last])
+
+
+def write_videos(env, clips, out_dir, size=(320, 240), frame_stride=5):
+    """Renders ``clips`` (:func:`evaluate_setting`'s) as
+    ``out_dir/<method>_<labels>_<experiment>_s<scene>_a<attempt>.gif`` (every
+    ``frame_stride``-th control step, real time; ``size``: (width, height) of each of the two
+    views), ``out_dir/index.json`` and ``out_dir/motion.npz`` (per clip ``<file>:qpos``,
+    (n_control, nq) after every control step, and ``<file>:slot_object``: to replay an
+    attempt in another viewer, with :meth:`ClutterEnv.mj_model`). -> the index entries
+    (file, labels, frames, the trial)."""
+    from envs import video
+
+    os.makedirs(out_dir, exist_ok=True)
+    s = env.schedule
+    dt = float(env.model.opt.timestep) * s.control_substeps
+    dwell = int(round((s.settle_s + s.descend_s + s.dwell_s) / dt)) - 1
+    index, motion = [], {}
+    for labels, r, slot_object, qpos in clips:
+        name = f"{r['method']}_{'+'.join(labels)}_{r['experiment']}_s{r['scene']}_a{r['attempt']}.gif"
+        caption = f"{r['method']} | {r['object']} | {r['reason']}"
+        frames = video.render_attempt(env.mj_model(slot_object), qpos, env.handles.tcp_site, dwell, stride=frame_stride,
+                                      width=int(size[0]), height=int(size[1]), caption=caption)
+        video.write_gif(os.path.join(out_dir, name), frames, frame_stride * dt)
+        motion[f"{name}:qpos"], motion[f"{name}:slot_object"] = qpos, slot_object
+        index.append(dict(file=name, labels=labels, frames=len(frames), frame_s=frame_stride * dt,
+                          **{k: r[k] for k in ("experiment", "method", "scene", "attempt", "object", "reason")}))
+    with open(os.path.join(out_dir, "index.json"), "w") as f:
+        json.dump(index, f, indent=1)
+    np.savez_compressed(os.path.join(out_dir, "motion.npz"), **motion)
+    return index
 
 
 OUTCOME_COLOURS = {"ok": "lime", "blocked": "red", "missed": "orange", "slipped": "yellow"}

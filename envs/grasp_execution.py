@@ -149,8 +149,9 @@ class GraspInfo:
     blocked_by: jax.Array
     # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z, number
     # of penetrating contacts (dist < 0) among those MJX kept: the solver's real load, the
-    # TCP contact force against the approach (N, :func:`tcp_contact_wrench`'s z)).
-    trace: tuple = ()
+    # TCP contact force against the approach (N, :func:`tcp_contact_wrench`'s z), the target's
+    # pose (7,), the whole ``qpos`` (nq,)). With ``record="qpos"``: only that qpos, an array.
+    trace: tuple | jax.Array = ()
 
 
 def flange_pose_in_base(x, y, z, yaw):
@@ -309,10 +310,14 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
 
 
 def make_grasp_executor(
-    mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule(), record: bool = False
+    mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule(), record: bool | str = False
 ):
     """-> ``execute(d, command, target, model=None, arm=None) -> (d, GraspInfo)``; pure,
     jit- and vmap-able.
+
+    ``record``: False; True (``GraspInfo.trace`` holds every per-step quantity it lists);
+    or ``"qpos"`` (the trace is only ``qpos`` after each control step, shape (n_control, nq):
+    what a video needs, without the contact reductions of the full trace).
 
     ``target`` is the index (into ``handles.object_body``) of the object the grasp is for.
     ``model``: the world's own mjx.Model where worlds differ in model fields (the clutter
@@ -408,9 +413,11 @@ def make_grasp_executor(
             carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by)
             if not record:
                 return carry, None
+            if record == "qpos":
+                return carry, d.qpos
             trace = (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
             target_pose = jax.lax.dynamic_slice(d.qpos, (object_qpos[target],), (7,))
-            return carry, trace + (force_z, target_pose)
+            return carry, trace + (force_z, target_pose, d.qpos)
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))

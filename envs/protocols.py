@@ -136,10 +136,12 @@ def reset_key(protocol: str, key):
 
 
 def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None,
-                  gap_m=None, sensing=None) -> Episode:
-    """One scene of the ``paper`` protocol; ``num_objects`` attempts. ``arm``: as in
-    :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`;
-    ``sensing``: as in :meth:`ClutterEnv.perceive`."""
+                  gap_m=None, sensing=None, record=False):
+    """One scene of the ``paper`` protocol; ``num_objects`` attempts -> :class:`Episode`.
+    ``arm``: as in :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in
+    :meth:`ClutterEnv.reset`; ``sensing``: as in :meth:`ClutterEnv.perceive`. ``record``
+    (static): -> (Episode, (attempts, n_control, nq) qpos after every control step of
+    every attempt entry), the replay a video is drawn from."""
     n = int(env.config.num_objects)
     k_reset, k_order, k_steps = _episode_keys("paper", key)
     state = env.reset(k_reset, object_mask, gap_m)
@@ -154,19 +156,20 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         visible = jnp.any(seg_exact == target)
         attempted = present & visible
         grasp = _choose(policies, method_index, depth, _target_mask(env, seg_exact, seg, target), k_policy)
-        new_state, info = env.execute_grasp(state, grasp, target_slot=target, arm=arm)
-        record = _record(attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
-        return _keep(attempted, new_state, state), record
+        new_state, info = env.execute_grasp(state, grasp, target_slot=target, arm=arm, record=record)
+        entry = _record(attempted, target, state.slot_object[target - 1], info, grasp, present & ~visible)
+        return _keep(attempted, new_state, state), (entry, info.qpos_trace)
 
-    state, attempts = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
-    return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+    state, (attempts, qpos) = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
+    episode = Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+    return (episode, qpos) if record else episode
 
 
 def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key, object_mask=None, arm=None,
-                  gap_m=None, sensing=None) -> Episode:
-    """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries.
-    ``arm``: as in :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in :meth:`ClutterEnv.reset`;
-    ``sensing``: as in :meth:`ClutterEnv.perceive`."""
+                  gap_m=None, sensing=None, record=False):
+    """One scene of the ``clear`` protocol; ``2 * num_objects + 1`` attempt entries ->
+    :class:`Episode`. ``arm``, ``gap_m``, ``sensing``, ``record``: as in
+    :func:`paper_episode`."""
     n = int(env.config.num_objects)
     max_attempts = 2 * n + 1
     k_reset, k_steps = _episode_keys("clear", key)
@@ -178,18 +181,19 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         depth, seg = env.perceive(*env.observe(state), k_obs, sensing)
         grasp = _choose(policies, method_index, depth, seg, k_policy)
         attempted = ~done & grasp.valid
-        new_state, info = env.execute_grasp(state, grasp, arm=arm)
-        record = _record(attempted, info.target_slot, info.target_object, info, grasp)
-        counted = record.counted
+        new_state, info = env.execute_grasp(state, grasp, arm=arm, record=record)
+        entry = _record(attempted, info.target_slot, info.target_object, info, grasp)
+        counted = entry.counted
         state = _keep(counted, new_state, state)
         # A physics error counts as a failure for the stopping rule (else it could repeat).
         failures = jnp.where(attempted, jnp.where(info.success, 0, failures + 1), failures)
         done = done | ~grasp.valid | (failures >= 2) | ~jnp.any(state.present)
-        return (state, failures, done), record
+        return (state, failures, done), (entry, info.qpos_trace)
 
     init = (state, jnp.int32(0), ~jnp.any(state.present))
-    (state, _, _), attempts = jax.lax.scan(attempt, init, jax.random.split(k_steps, max_attempts))
-    return Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+    (state, _, _), (attempts, qpos) = jax.lax.scan(attempt, init, jax.random.split(k_steps, max_attempts))
+    episode = Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+    return (episode, qpos) if record else episode
 
 
 def _removed(attempts: Attempts, n):

@@ -125,7 +125,9 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
     carry the ground-truth pad check, ``pads_free_rate`` and ``blocked`` split by it.
     ``paired[exp]["a-b"]`` (the first method against each other one) is the difference of
     the success rates on the scenes both ran, with a paired scene bootstrap ``ci95``.
-    ``clear`` adds ``percent_cleared`` (objects removed / objects placed) and ``scenes``.
+    ``clear`` adds ``percent_cleared`` (objects removed / objects placed) and
+    ``attempts_per_cleared`` (counted attempts / objects removed), each with a scene
+    bootstrap interval (:func:`_clearing`).
     """
     out: dict = {"protocol": protocol, "experiments": OrderedDict(), "paired": OrderedDict()}
     groups: dict = OrderedDict()
@@ -168,12 +170,25 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             entry["scenes"] = len(all_scenes)
             entry["scenes_placement_failed"] = sum(not r["placement_ok"] for r in all_scenes.values())
             if protocol == "clear":
-                ok_scenes = [r for r in all_scenes.values() if r["placement_ok"]]
-                placed = sum(r["scene_objects"] for r in ok_scenes)
-                removed = sum(r["scene_removed"] for r in ok_scenes)
-                entry["percent_cleared"] = 100.0 * removed / placed if placed else 0.0
+                entry.update(_clearing(all_scenes, good))
             out["experiments"][exp][method] = entry
         out["paired"][exp] = paired_differences(by_method)
+    return out
+
+
+def _clearing(all_scenes: dict, good) -> dict:
+    """Clutter removal over the scenes placed: ``percent_cleared`` (objects removed /
+    objects placed) and ``attempts_per_cleared`` (counted attempts / objects removed, None
+    if none was), each with a scene bootstrap ``*_ci95``."""
+    ok = sorted(s for s, r in all_scenes.items() if r["placement_ok"])
+    placed = np.asarray([all_scenes[s]["scene_objects"] for s in ok], np.float64)
+    removed = np.asarray([all_scenes[s]["scene_removed"] for s in ok], np.float64)
+    attempts = _per_scene(good, ok)[1]
+    out = {"percent_cleared": 100.0 * removed.sum() / placed.sum() if placed.sum() else 0.0}
+    out["percent_cleared_ci95"] = [100.0 * x for x in scene_bootstrap_interval((removed, placed))] if ok else [0.0, 0.0]
+    cleared = removed.sum() > 0
+    out["attempts_per_cleared"] = float(attempts.sum() / removed.sum()) if cleared else None
+    out["attempts_per_cleared_ci95"] = scene_bootstrap_interval((attempts, removed)) if cleared else None
     return out
 
 
@@ -250,7 +265,18 @@ def markdown(summary: dict, title: str = "") -> str:
                 for m in methods
             ) + " |" + (" |" if paper_col else ""))
         if summary["protocol"] == "clear":
-            lines.append("| percent cleared | " + " | ".join(f"{by_method[m]['percent_cleared']:.1f}" for m in methods) + " |")
+            def cleared(e):
+                lo, hi = e.get("percent_cleared_ci95", (e["percent_cleared"],) * 2)
+                return f"{e['percent_cleared']:.1f} [{lo:.1f}, {hi:.1f}]"
+
+            def per_cleared(e):
+                if e.get("attempts_per_cleared") is None:
+                    return "-"
+                lo, hi = e["attempts_per_cleared_ci95"]
+                return f"{e['attempts_per_cleared']:.2f} [{lo:.2f}, {hi:.2f}]"
+
+            lines.append("| percent cleared [95%] | " + " | ".join(cleared(by_method[m]) for m in methods) + " |")
+            lines.append("| attempts per cleared object [95%] | " + " | ".join(per_cleared(by_method[m]) for m in methods) + " |")
         lines.append("")
         pairs = summary.get("paired", {}).get(exp, {})
         if pairs:

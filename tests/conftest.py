@@ -10,6 +10,8 @@
 
 import pytest
 
+import envs  # noqa: F401  (first: it picks MuJoCo's headless GL back end before any test imports mujoco)
+
 
 def pytest_collection_modifyitems(config, items):
     if not config.pluginmanager.hasplugin("xdist"):  # -p no:xdist: one process, no groups

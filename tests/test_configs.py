@@ -49,6 +49,18 @@ def test_density_sweep_takes_the_levels_to_run():
             density.get_config(bad)
 
 
+def test_clear_protocol_sweeps_the_density_presets():
+    clear = importlib.import_module("configs.eval_clear")
+    from envs import clutter
+
+    assert clear.get_config().sweep == () and clear.get_config().protocol == "clear"
+    presets = clear.get_config("presets")
+    assert [s["gap_m"] for s in presets.sweep] == list(clutter.DENSITY_PRESETS) == ["packed", "loose", "sparse"]
+    assert presets.workdir != clear.get_config().workdir
+    with pytest.raises(ValueError, match="presets"):
+        clear.get_config("dense")
+
+
 def test_sweeps_over_runtime_data_share_one_compiled_runner():
     """The arm model, the gap range and the sensor models' numbers are data of the compiled
     evaluation runner: env configs that differ only there have one signature; an enabled

@@ -3,6 +3,7 @@ summary invariants, determinism, and the same scenes and trials on 4 (forced) CP
 as on 1."""
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from envs import evaluation, report
+from envs import evaluation, report, video
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -28,6 +29,8 @@ def tiny_config(workdir, protocol="paper"):
     c.env.num_objects = 3  # dense enough for neighbours; every attempt costs seconds of CPU physics
     c.env.image_width = 64
     c.env.image_height = 48
+    c.videos = 2  # every run here records its attempts' motion (one compiled runner for all)
+    c.video_size = (64, 48)
     return c
 
 
@@ -128,6 +131,40 @@ def test_paper_protocol_summary_and_trials(paper_run):
     assert t["calls"] == 2 and t["compile_s"] > 0 and t["device_s"] > 0 and t["rows_s"] >= 0
     assert t["compile_s"] + t["device_s"] + t["gather_s"] + t["rows_s"] <= summary["wall_s"]
     assert "compiling" in md
+
+
+@pytest.mark.slow
+def test_clips_show_the_evaluated_attempts(paper_run):
+    """videos=2: each method's first 2 attempts and first 2 of each failure reason, as GIFs of
+    every 5th control step; the recorded motion is the evaluated attempt's own (the TCP
+    dwells at the trial's commanded grasp point)."""
+    import mujoco
+
+    c, result = paper_run
+    out = os.path.join(c.workdir, "videos")
+    index = json.load(open(os.path.join(out, "index.json")))
+    assert index == result["videos"] == json.load(open(os.path.join(c.workdir, "summary.json")))["videos"]
+    rows = read_trials(c.workdir)
+    expected = [(labels, r["scene"], r["attempt"]) for labels, r in video.choose_trials(rows, 2)]
+    assert expected and [(e["labels"], e["scene"], e["attempt"]) for e in index] == expected
+    env = evaluation.make_env(c)
+    s = env.schedule
+    dt = float(env.model.opt.timestep) * s.control_substeps
+    n_control = int(round(s.phase_ends()[-1] / dt))
+    dwell = int(round((s.settle_s + s.descend_s + s.dwell_s) / dt)) - 1
+    motion = np.load(os.path.join(out, "motion.npz"))
+    for e in index:
+        assert video.gif_frames(os.path.join(out, e["file"])) == e["frames"] == math.ceil(n_control / 5)
+        qpos = motion[e["file"] + ":qpos"]
+        assert qpos.shape == (n_control, env.model.nq) and np.all(np.isfinite(qpos))
+        row = next(r for r in rows if (r["scene"], r["attempt"]) == (e["scene"], e["attempt"]))
+        if row["reason"] != "blocked":  # a protective stop halts above the grasp point
+            model = env.mj_model(motion[e["file"] + ":slot_object"])
+            data = mujoco.MjData(model)
+            data.qpos[:] = qpos[dwell]
+            mujoco.mj_forward(model, data)
+            err = np.linalg.norm(data.site_xpos[env.handles.tcp_site] - np.asarray(row["tcp_xyz"]))
+            assert err < 0.003, (e, err)
 
 
 @pytest.mark.slow

@@ -75,6 +75,37 @@ def test_summary_macro_rate_pairs_and_pad_checks():
     assert summary["experiments"]["exp2"]["maf"]["blocked_pads_free"]["obstacle_there"] == 6
 
 
+def test_clearing_rates_and_their_scene_intervals():
+    # Clutter removal, 20 scenes of 5 objects: 10 cleared in 5 straight successes, 10 stopped
+    # after 2 failures with nothing removed. Cleared 50 of 100; attempts per cleared object
+    # (50 + 20) / 50. A resample holding k cleared scenes (k ~ Binomial(20, 0.5), 2.5% and
+    # 97.5% quantiles 6 and 14) clears k / 20 and needs (5k + 2(20 - k)) / 5k attempts each;
+    # 2,000 resamples place a percentile within one step of k (5-6, 14-15).
+    rows = []
+    for s in range(20):
+        outcomes = [1] * 5 if s % 2 else [0, 0]
+        for t, ok in enumerate(outcomes):
+            rows.append(dict(experiment="exp2", method="idt", scene=s, attempt=t, object="apple", success=bool(ok),
+                             reason="ok" if ok else "missed", blocked_by="none", counted=True, placement_ok=True,
+                             scene_objects=5, scene_removed=int(sum(outcomes))))
+    summary = report.summarize(rows, "clear", ("apple",))
+    e = summary["experiments"]["exp2"]["idt"]
+    assert e["percent_cleared"] == pytest.approx(50.0)
+    lo, hi = e["percent_cleared_ci95"]
+    assert 25.0 - 1e-9 <= lo <= 30.0 + 1e-9 and 70.0 - 1e-9 <= hi <= 75.0 + 1e-9, (lo, hi)
+    assert e["attempts_per_cleared"] == pytest.approx(1.4)
+    per = lambda k: (5 * k + 2 * (20 - k)) / (5 * k)
+    lo_a, hi_a = e["attempts_per_cleared_ci95"]
+    assert per(15) - 1e-9 <= lo_a <= per(14) + 1e-9 and per(6) - 1e-9 <= hi_a <= per(5) + 1e-9, (lo_a, hi_a)
+    md = report.markdown(summary, "clear")
+    assert f"| percent cleared [95%] | 50.0 [{lo:.1f}, {hi:.1f}] |" in md
+    assert f"| attempts per cleared object [95%] | 1.40 [{lo_a:.2f}, {hi_a:.2f}] |" in md
+    # Nothing removed: no rate of attempts per cleared object.
+    stuck = [dict(r, success=False, reason="missed", scene_removed=0) for r in rows if r["scene"] == 0]
+    e = report.summarize(stuck, "clear", ("apple",))["experiments"]["exp2"]["idt"]
+    assert e["percent_cleared"] == 0.0 and e["attempts_per_cleared"] is None and e["attempts_per_cleared_ci95"] is None
+
+
 def test_markdown_quotes_the_paper_per_object():
     rows = rows_for("idt", [[1, 1]] * 3, objects=("brown_brick", "clamp"), experiment="exp1")
     rows += rows_for("pca", [[1, 0]] * 3, objects=("brown_brick", "clamp"), experiment="exp1")
