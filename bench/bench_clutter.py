@@ -11,6 +11,9 @@ attempts/s = steps/s / physics steps per attempt.
     python bench/bench_clutter.py --worlds 8192 --config physics_impl=warp   # MJX's Warp implementation
     python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
         --variant condim3 physics.pad_condim=3 --variant elliptic physics.cone=elliptic
+    # the contact variants' attempt cost alone, on the base row's scenes and grasps:
+    python bench/bench_clutter.py --worlds 2048 --ray_chunks 64 --variants_attempt_only \
+        --variant condim3 physics.pad_condim=3 --variant elliptic physics.cone=elliptic
 
 Every (variant, world count) row is compiled first, all at once, then timed alone; all rows
 draw the same scenes (the same keys).
@@ -115,15 +118,25 @@ def build(variant, a):
     return env, fns, steps, overrides
 
 
-def compile_row(fns, n):
-    """The four functions AOT-compiled for ``n`` worlds -> (compiled, compile seconds)."""
+def compile_row(fns, n, attempt_only=False):
+    """The four functions AOT-compiled for ``n`` worlds -> (compiled, compile seconds);
+    ``attempt_only``: only the attempt (the others None)."""
     reset_v, observe_v, plan_v, attempt_v = fns
     keys = jax.random.split(jax.random.PRNGKey(0), n)
     s_shape = jax.eval_shape(reset_v, keys)
     img_shape = jax.eval_shape(observe_v, s_shape)
     g_shape = jax.eval_shape(plan_v, *img_shape)
+    if attempt_only:
+        c, t = compiled(attempt_v, s_shape, g_shape)
+        return [None, None, None, c], {"attempt": t}
     out = [compiled(reset_v, keys), compiled(observe_v, s_shape), compiled(plan_v, *img_shape), compiled(attempt_v, s_shape, g_shape)]
     return [c for c, _ in out], dict(zip(("reset", "observe", "plan", "attempt"), (t for _, t in out)))
+
+
+def time_attempt_row(programs, n, states, grasps):
+    """An attempt-only row: the attempt program on another row's states and grasps."""
+    t_att, (_, info) = timed(programs[3], states, grasps, repeats=1)
+    return dict(worlds=n, attempts_per_s=n / t_att, success_rate=float(np.mean(np.asarray(info.success))))
 
 
 def time_row(env, programs, n):
@@ -168,7 +181,14 @@ def main():
         "(repeatable; the command line's own settings form the variant 'base', timed first)",
     )
     p.add_argument("--no_base", action="store_true", help="time only the --variant rows")
+    p.add_argument(
+        "--variants_attempt_only", action="store_true",
+        help="compile and time only the attempt of each --variant, on the base row's settled scenes and grasps "
+        "(for variants that change only the contact physics: half the programs to compile)",
+    )
     a = p.parse_args()
+    if a.variants_attempt_only and (a.no_base or not a.variant):
+        raise SystemExit("--variants_attempt_only needs the base row and at least one --variant")
     numerics.PRECISION = a.precision  # read when the env's functions are traced
     variants = ([] if a.no_base else [("base", [])]) + [(v[0], v[1:]) for v in a.variant]
     built = {name: build(extra, a) for name, extra in variants}
@@ -179,14 +199,22 @@ def main():
     jobs = [(name, n) for name, _ in variants for n in a.worlds]
     t = time.perf_counter()
     with concurrent.futures.ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        futures = {job: pool.submit(compile_row, built[job[0]][1], job[1]) for job in jobs}
+        attempt_only = lambda name: a.variants_attempt_only and name != "base"
+        futures = {job: pool.submit(compile_row, built[job[0]][1], job[1], attempt_only(job[0])) for job in jobs}
         programs = {job: f.result() for job, f in futures.items()}
     print(f"{len(jobs)} rows compiled in {time.perf_counter() - t:.0f} s", flush=True)
 
-    rows, c_rates = [], {}
+    rows, c_rates, base_inputs = [], {}, {}
     for name, n in jobs:
         env, _, steps, overrides = built[name]
-        states, row = time_row(env, programs[(name, n)][0], n)
+        if attempt_only(name):
+            states = base_inputs[n][0]
+            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n])
+        else:
+            states, row = time_row(env, programs[(name, n)][0], n)
+            if a.variants_attempt_only:  # the variants' attempts start from these scenes and grasps
+                _, observe, plan, _ = programs[(name, n)][0]
+                base_inputs[n] = (states, plan(*observe(states)))
         if name not in c_rates:  # the variant's own physics, same scene
             c_rates[name] = c_mujoco_steps_per_s(env, states)
             print(f"device: {device}; {name}: C MuJoCo {c_rates[name][0]:,.0f} steps/s on {c_rates[name][1]} cores", flush=True)
@@ -205,6 +233,10 @@ def main():
     print("| variant | worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|")
     for r in rows:
+        if "share" not in r:  # an attempt-only row
+            print(f"| {r['variant']} | {r['worlds']} | - | - | - | {r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | "
+                  f"{r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | - | {r['success_rate']:.3f} |")
+            continue
         s = r["share"]
         print(
             f"| {r['variant']} | {r['worlds']} | {r['resets_per_s']:,.0f} | {r['images_per_s']:,.0f} | {r['plans_per_s']:,.0f} | "
