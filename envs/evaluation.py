@@ -61,7 +61,8 @@ def default_config() -> ml_collections.ConfigDict:
     c.vmap_worlds = 0  # worlds vmapped together inside a device (0 = all, 1 = one by one)
     c.figure_scenes = 3  # scenes drawn in grasps.png (0 = no figure)
     # Clips (videos/*.gif, envs/video.py) of each method's first K attempts and of its first
-    # K per failure reason, in the last setting (0 = none; each scene filmed is replayed).
+    # K per failure reason, in the last setting (0 = none; > 0 compiles a runner that records
+    # every attempt's motion).
     c.videos = 0
     c.video_size = (320, 240)  # (width, height) pixels of each of a clip's two views
     # Clutter env overrides (envs.clutter.default_config); object_set is set to the union
@@ -411,8 +412,8 @@ def _write_outputs(config, env, result, summaries, rows):
     with open(os.path.join(w, "summary.md"), "w") as f:
         f.write("\n".join(md) + "\n")
     report.success_plot(summaries[-1], os.path.join(w, "success.png"))
-    last = len(summaries) - 1  # the setting ``env`` belongs to
     if int(config.figure_scenes) > 0:
+        last = len(summaries) - 1  # the setting ``env`` belongs to
         grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last])
 
 
@@ -424,12 +425,9 @@ def write_videos(env, clips, out_dir, size=(320, 240), frame_stride=5):
     (n_control, nq) after every control step, and ``<file>:slot_object``: to replay an
     attempt in another viewer, with :meth:`ClutterEnv.mj_model`). -> the index entries
     (file, labels, frames, the trial)."""
-    from envs import video
-
     os.makedirs(out_dir, exist_ok=True)
-    s = env.schedule
-    dt = float(env.model.opt.timestep) * s.control_substeps
-    dwell = int(round((s.settle_s + s.descend_s + s.dwell_s) / dt)) - 1
+    dt = float(env.model.opt.timestep) * env.schedule.control_substeps
+    dwell = int(round(env.schedule.phase_ends()[2] / dt)) - 1  # the last step before closing
     index, motion = [], {}
     for labels, r, slot_object, qpos in clips:
         name = f"{r['method']}_{'+'.join(labels)}_{r['experiment']}_s{r['scene']}_a{r['attempt']}.gif"

@@ -150,7 +150,7 @@ class GraspInfo:
     # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z, number
     # of penetrating contacts (dist < 0) among those MJX kept: the solver's real load, the
     # TCP contact force against the approach (N, :func:`tcp_contact_wrench`'s z), the target's
-    # pose (7,), the whole ``qpos`` (nq,)). With ``record="qpos"``: only that qpos, an array.
+    # pose (7,)). With ``record="qpos"``: only ``qpos`` after each control step, an array.
     trace: tuple | jax.Array = ()
 
 
@@ -417,7 +417,7 @@ def make_grasp_executor(
                 return carry, d.qpos
             trace = (d.site_xpos[handles.tcp_site], _site_yaw(d, handles.tcp_site), z_cmd, contacts.penetrating_count(d))
             target_pose = jax.lax.dynamic_slice(d.qpos, (object_qpos[target],), (7,))
-            return carry, trace + (force_z, target_pose, d.qpos)
+            return carry, trace + (force_z, target_pose)
 
         init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1))
         (d_end, _, blocked, _, held_after_close, blocked_by), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))

@@ -104,7 +104,7 @@ def test_waypoints_tracked_within_2mm_1deg(outcome):
     _, cases, _, info, _, _, _ = outcome
     s = ge.GraspSchedule()
     k = int(round((s.settle_s + s.descend_s + s.dwell_s) / (2 * 0.004))) - 1
-    pos, yaw, *_ = info.trace
+    pos, yaw, _, _, _, _ = info.trace
     free = [i for i, c in enumerate(CASES) if c[9] and i != BRUSH_CASE]
     err_mm = 1000 * np.linalg.norm(np.asarray(pos[free, k]) - np.c_[np.asarray(cases[free, :2]), np.full(len(free), GRASP_Z)], axis=-1)
     assert np.max(err_mm) <= 2.0, err_mm
