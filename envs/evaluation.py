@@ -342,6 +342,11 @@ def validate_config(config):
             raise ValueError(f"eval config {name} must be an integer >= 1, got {value!r}")
     if isinstance(config.get("videos", 0), bool) or int(config.get("videos", 0)) < 0:
         raise ValueError(f"eval config videos must be an integer >= 0 (clips per method and reason), got {config.videos!r}")
+    size = tuple(config.get("video_size", (320, 240)))
+    if len(size) != 2 or not all(isinstance(x, int) and 16 <= x for x in size) or size[0] > 640 or size[1] > 480:
+        # 640 x 480: MuJoCo's default offscreen buffer (the scene sets no larger one); checked
+        # here, not after the evaluation's minutes of physics.
+        raise ValueError(f"eval config video_size must be (width, height) integers, 16-640 x 16-480, got {size!r}")
     if isinstance(config.vmap_worlds, bool) or int(config.vmap_worlds) < 0:
         raise ValueError(f"eval config vmap_worlds must be >= 0 (0 = all of a device's worlds), got {config.vmap_worlds!r}")
     if config.protocol not in protocols.PROTOCOLS:

@@ -239,6 +239,11 @@ def test_bad_eval_configs(tmp_path):
     c.methods = ("no_such_policy",)
     with pytest.raises(ValueError, match="unknown policy"):
         evaluation.run(c, progress_bar=False)
+    for bad in ({"videos": -1}, {"videos": True}, {"video_size": (1280, 720)}, {"video_size": (64,)}):
+        c = tiny_config(tmp_path)
+        c.update(bad)
+        with pytest.raises(ValueError, match="video"):
+            evaluation.run(c, progress_bar=False)
     c = tiny_config(tmp_path)
     c.protocol = "marathon"
     with pytest.raises(ValueError, match="unknown protocol"):
