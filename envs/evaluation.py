@@ -228,7 +228,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
     return rows
 
 
-_NOT_COMMANDED = {clutter.ENV_REASONS.index(r) for r in ("unreachable", "invalid_grasp", "physics_error")}
+_NOT_COMMANDED = {clutter.ENV_REASONS.index(r) for r in video.ARM_NEVER_MOVED}
 
 
 def _object_name(names, index):
@@ -340,8 +340,7 @@ def validate_config(config):
         value = config[name]
         if isinstance(value, bool) or not float(value).is_integer() or int(value) < 1:
             raise ValueError(f"eval config {name} must be an integer >= 1, got {value!r}")
-    if isinstance(config.get("videos", 0), bool) or int(config.get("videos", 0)) < 0:
-        raise ValueError(f"eval config videos must be an integer >= 0 (clips per method and reason), got {config.videos!r}")
+    video.TrialPicker(config.get("videos", 0))  # the picker refuses a bad clip count
     size = tuple(config.get("video_size", (320, 240)))
     if len(size) != 2 or not all(isinstance(x, int) and 16 <= x for x in size) or size[0] > 640 or size[1] > 480:
         # 640 x 480: MuJoCo's default offscreen buffer (the scene sets no larger one); checked

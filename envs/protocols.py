@@ -141,7 +141,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     ``arm``: as in :meth:`ClutterEnv.execute_grasp`; ``gap_m``: as in
     :meth:`ClutterEnv.reset`; ``sensing``: as in :meth:`ClutterEnv.perceive`. ``record``
     (static): -> (Episode, (attempts, n_control, nq) qpos after every control step of
-    every attempt entry), the replay a video is drawn from."""
+    every attempt entry), the motion a video is drawn from."""
     n = int(env.config.num_objects)
     k_reset, k_order, k_steps = _episode_keys("paper", key)
     state = env.reset(k_reset, object_mask, gap_m)

@@ -19,8 +19,11 @@ import numpy as np
 
 # Reasons of commanded attempts that end without a grasp (the arm moved: worth filming).
 FAILURES = ("blocked", "missed", "slipped", "no_target")
-# The protocol's records of attempts where the arm never moved (nothing to film).
-NOT_FILMED = ("invalid_grasp", "unreachable", "physics_error", "not_visible")
+# Trial reasons of counted attempts whose arm never moved: no valid grasp, no IK solution,
+# undone physics (also the trial rows' test for "commanded", envs/evaluation.py).
+ARM_NEVER_MOVED = ("invalid_grasp", "unreachable", "physics_error")
+# Nothing to film: those, and a target on the table that no pixel showed.
+NOT_FILMED = ARM_NEVER_MOVED + ("not_visible",)
 
 
 class TrialPicker:
