@@ -431,7 +431,7 @@ def write_videos(env, clips, out_dir, size=(320, 240), frame_stride=5):
     (file, labels, frames, the trial)."""
     os.makedirs(out_dir, exist_ok=True)
     dt = float(env.model.opt.timestep) * env.schedule.control_substeps
-    dwell = int(round(env.schedule.phase_ends()[2] / dt)) - 1  # the last step before closing
+    dwell = env.schedule.last_dwell_step(dt)
     index, motion = [], {}
     for labels, r, slot_object, qpos in clips:
         name = f"{r['method']}_{'+'.join(labels)}_{r['experiment']}_s{r['scene']}_a{r['attempt']}.gif"

@@ -95,8 +95,14 @@ class GraspSchedule:
         return arm_model(self.stop, self.stop_force_n, self.stop_penetration_m)
 
     def phase_ends(self):
+        """The end times of settle, descend, dwell, close, lift and hold, seconds from the start."""
         ends = np.cumsum([self.settle_s, self.descend_s, self.dwell_s, self.close_s, self.lift_s, self.hold_s])
         return tuple(float(e) for e in ends)
+
+    def last_dwell_step(self, dt: float) -> int:
+        """Index of the last control step (of ``dt`` seconds) before the fingers start to
+        close: where the executor checks for a blocked descent, and the pose a clip aims at."""
+        return int(round(self.phase_ends()[2] / dt)) - 1
 
 
 # The GraspSchedule fields that make its arm model (``GraspSchedule.arm``): data of a
@@ -329,7 +335,7 @@ def make_grasp_executor(
     ends = schedule.phase_ends()
     t_settle, t_descend, t_dwell, t_close, t_lift, _ = ends
     n_control = int(round(ends[-1] / dt))
-    k_check = int(round(t_dwell / dt)) - 1
+    k_check = schedule.last_dwell_step(dt)
     k_closed = int(round(t_close / dt)) - 1
     geom_body = jnp.asarray(handles.geom_body)
     object_qpos = jnp.asarray(handles.object_qpos)

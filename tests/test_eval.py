@@ -151,7 +151,7 @@ def test_clips_show_the_evaluated_attempts(paper_run):
     s = env.schedule
     dt = float(env.model.opt.timestep) * s.control_substeps
     n_control = int(round(s.phase_ends()[-1] / dt))
-    dwell = int(round((s.settle_s + s.descend_s + s.dwell_s) / dt)) - 1
+    dwell = s.last_dwell_step(dt)
     motion = np.load(os.path.join(out, "motion.npz"))
     for e in index:
         assert video.gif_frames(os.path.join(out, e["file"])) == e["frames"] == math.ceil(n_control / 5)

@@ -172,6 +172,13 @@ def test_arm_models_as_data():
         ge.arm_model("protective")
 
 
+def test_last_dwell_step_is_the_step_before_closing():
+    s = ge.GraspSchedule(settle_s=0.1, descend_s=0.3, dwell_s=0.12)
+    # 0.52 s at 20 ms a step: steps 0..25 end at or before 0.52 s, step 26 is the first closing one
+    assert s.last_dwell_step(0.02) == 25
+    assert s.last_dwell_step(0.01) == 51
+
+
 def test_schedule_refuses_an_unknown_arm_model():
     with pytest.raises(ValueError, match="stop must be one of"):
         ge.GraspSchedule(stop="protective")
