@@ -21,6 +21,14 @@ the exhaustive labelled set, so no rejection loop). Depths are then drawn in met
 background (free-space) level, obstacles 50-100 mm shallower than it per cell, free cells
 within ``free_jitter_m`` (15 mm) of it, and an object of random height; the tile is
 normalised exactly as the planner normalises a real one (:func:`idt_jax.tiles.normalise_areas`).
+
+``reference="tip"`` draws *tip-referenced* tiles (:func:`idt_jax.tiles.normalise_to_level`)
+for a GPEM that judges a neighbour by whether the pads would hit it: the finger tips go to
+the depth the planner would send them to (the object's top plus its insertion depth, at
+least ``tip_clearance_m`` above the table); an obstacle cell is a neighbour taller than the
+tips (by at least ``tip_margin_m``, at most ``neighbour_height_m[1]``), a free cell is the
+table or, with probability ``low_neighbour_fraction``, a neighbour lower than the tips (by at
+least ``tip_margin_m``). The label rule is unchanged: it reads only the pattern.
 """
 
 from __future__ import annotations
@@ -34,6 +42,10 @@ import numpy as np
 
 from idt_jax import tiles as tiles_lib
 from idt_jax.tiles import TileLayout
+
+
+REFERENCES = ("table", "tip")
+"""Tile references: the paper's free-space level, or the planned finger-tip depth."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,8 +67,28 @@ class GeneratorConfig:
     obstacle_gap_m: tuple[float, float] = (0.05, 0.10)
     object_height_m: tuple[float, float] = (0.01, 0.15)
     free_jitter_m: float = 0.015
+    # reference="tip" only (module docstring). The insertion rule's numbers are the
+    # planner's defaults (PlannerConfig: insertion_fraction, insertion_m, finger_length_m -
+    # palm_clearance_m, table_clearance_m; a test keeps them equal).
+    reference: str = "table"
+    neighbour_height_m: tuple[float, float] = (0.01, 0.15)
+    low_neighbour_fraction: float = 0.3
+    tip_margin_m: float = 0.005
+    insertion_fraction: float = 0.6
+    insertion_m: tuple[float, float] = (0.025, 0.04)
+    tip_clearance_m: float = 0.005
 
     def __post_init__(self):
+        if self.reference not in REFERENCES:
+            raise ValueError(f"GeneratorConfig.reference must be one of {REFERENCES}, got {self.reference!r}")
+        lo, hi = self.neighbour_height_m
+        if not 0 < lo <= hi:
+            raise ValueError(f"GeneratorConfig.neighbour_height_m must satisfy 0 < low <= high, got {(lo, hi)}")
+        lo, hi = self.insertion_m
+        if not 0 < lo <= hi or not 0 < self.insertion_fraction <= 1:
+            raise ValueError("GeneratorConfig: insertion_m must satisfy 0 < low <= high, insertion_fraction in (0, 1]")
+        if not 0 <= self.low_neighbour_fraction <= 1 or not self.tip_margin_m >= 0 or not self.tip_clearance_m >= 0:
+            raise ValueError("GeneratorConfig: low_neighbour_fraction in [0, 1], tip_margin_m and tip_clearance_m >= 0")
         for name in ("background_m", "obstacle_gap_m", "object_height_m"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= hi):
@@ -171,6 +203,35 @@ def area_depths_of_patterns(key, patterns, layout: TileLayout, config: Generator
     return depth.at[:, layout.object_area].set(background[:, 0] - height)
 
 
+def tip_height(object_height, config: GeneratorConfig = GeneratorConfig()):
+    """Height of the finger tips above the table (metres) for an object ``object_height``
+    tall, by the planner's insertion rule (:func:`idt_jax.planner.insertion_depth`)."""
+    insertion = jnp.clip(config.insertion_fraction * object_height, *config.insertion_m)
+    return jnp.maximum(object_height - insertion, config.tip_clearance_m)
+
+
+def tip_area_depths_of_patterns(key, patterns, layout: TileLayout, config: GeneratorConfig = GeneratorConfig()):
+    """Random area depths for obstacle patterns, tip-referenced (module docstring):
+    (N,) -> ((N, A) metres, (N,) finger-tip depth, metres)."""
+    n, r = patterns.shape[0], layout.n_ring
+    k_bg, k_obj, k_tall, k_low, k_which, k_jit = jax.random.split(key, 6)
+    background = jax.random.uniform(k_bg, (n,), minval=config.background_m[0], maxval=config.background_m[1])
+    height = jax.random.uniform(k_obj, (n,), minval=config.object_height_m[0], maxval=config.object_height_m[1])
+    tip = tip_height(height, config)[:, None]
+    lo, hi = config.neighbour_height_m
+    tall_lo = jnp.maximum(lo, tip + config.tip_margin_m)
+    tall = tall_lo + jax.random.uniform(k_tall, (n, r)) * jnp.maximum(hi - tall_lo, 0.0)
+    low = jax.random.uniform(k_low, (n, r)) * jnp.maximum(tip - config.tip_margin_m, 0.0)
+    table = jnp.minimum(jax.random.uniform(k_jit, (n, r), maxval=config.free_jitter_m),
+                        jnp.maximum(tip - config.tip_margin_m, 0.0))
+    free = jnp.where(jax.random.uniform(k_which, (n, r)) < config.low_neighbour_fraction, low, table)
+    ring = background[:, None] - jnp.where(pattern_bits(patterns, layout), tall, free)
+    depth = jnp.zeros((n, layout.n_areas), jnp.float32)
+    depth = depth.at[:, jnp.asarray(layout.ring_area)].set(ring)
+    depth = depth.at[:, layout.object_area].set(background - height)
+    return depth, background - tip[:, 0]
+
+
 def render_area_depths(depth, layout: TileLayout):
     """(N, A) area depths, metres, every area valid -> normalised tiles (N, S, S)."""
     values, _, _ = tiles_lib.normalise_areas(depth, jnp.ones_like(depth, bool), layout)
@@ -178,7 +239,12 @@ def render_area_depths(depth, layout: TileLayout):
 
 
 def tiles_of_patterns(key, patterns, layout: TileLayout, config: GeneratorConfig = GeneratorConfig()):
-    """Rendered, normalised tiles (N, S, S) for (N,) obstacle patterns, random depths."""
+    """Rendered, normalised tiles (N, S, S) for (N,) obstacle patterns, random depths
+    (referenced as ``config.reference`` says)."""
+    if config.reference == "tip":
+        depth, tip_depth = tip_area_depths_of_patterns(key, patterns, layout, config)
+        values, _, _ = tiles_lib.normalise_to_level(depth, jnp.ones_like(depth, bool), tip_depth, layout)
+        return tiles_lib.render_tile(values, layout)
     return render_area_depths(area_depths_of_patterns(key, patterns, layout, config), layout)
 
 
@@ -206,5 +272,9 @@ def generate_with_patterns(key, n: int, layout: TileLayout, config: GeneratorCon
     """Like :func:`generate` but also returns the (n,) patterns and (n, A) area depths."""
     k_pat, k_depth = jax.random.split(key)
     patterns, labels = sample_patterns(k_pat, n, layout)
+    if config.reference == "tip":
+        depth, tip_depth = tip_area_depths_of_patterns(k_depth, patterns, layout, config)
+        values, _, _ = tiles_lib.normalise_to_level(depth, jnp.ones_like(depth, bool), tip_depth, layout)
+        return tiles_lib.render_tile(values, layout), labels, patterns, depth
     depth = area_depths_of_patterns(k_depth, patterns, layout, config)
     return render_area_depths(depth, layout), labels, patterns, depth

@@ -36,7 +36,9 @@ level is the deepest valid ring area (the local free-space level, usually the ta
 area value becomes ``(depth - reference) / DEPTH_SCALE_M``, so free space reads 0,
 obstacles 50-100 mm tall read -0.5..-1, and the object reads minus its height in units of
 10 cm. Areas with no valid pixel take the reference (they look free) and are flagged in
-``Tile.valid``.
+``Tile.valid``. A *tip-referenced* tile (:func:`normalise_to_level`) measures from the
+planned finger-tip depth instead: what a pad would hit reads negative, what it passes
+above reads positive, whatever the neighbour's height.
 """
 
 from __future__ import annotations
@@ -321,6 +323,18 @@ def normalise_areas(area_depth: jax.Array, valid: jax.Array, layout: TileLayout)
     filled = jnp.where(valid, area_depth, reference[..., None])
     values = (filled - reference[..., None]) / DEPTH_SCALE_M
     return values, filled, reference
+
+
+def normalise_to_level(area_depth: jax.Array, valid: jax.Array, level: jax.Array, layout: TileLayout):
+    """Like :func:`normalise_areas` but measured from a given depth ``level`` (...,) metres
+    (the planned finger-tip depth of a tip-referenced tile): areas deeper than the level
+    read positive (a pad passes above them), shallower ones negative (a pad would hit them).
+    Empty areas are filled as in :func:`normalise_areas` (with the free-space level).
+
+    Returns ``(values, filled_depth, level)``, shaped as :func:`normalise_areas`' outputs."""
+    _, filled, _ = normalise_areas(area_depth, valid, layout)
+    level = jnp.asarray(level, jnp.float32)
+    return (filled - level[..., None]) / DEPTH_SCALE_M, filled, level
 
 
 def render_tile(values: jax.Array, layout: TileLayout) -> jax.Array:

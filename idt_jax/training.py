@@ -73,6 +73,14 @@ def default_config() -> ml_collections.ConfigDict:
             obstacle_gap_m=(0.05, 0.10),
             object_height_m=(0.01, 0.15),
             free_jitter_m=0.015,
+            # The paper's tiles ("table"); "tip" for a tip-referenced GPEM (datagen docstring).
+            reference="table",
+            neighbour_height_m=(0.01, 0.15),
+            low_neighbour_fraction=0.3,
+            tip_margin_m=0.005,
+            insertion_fraction=0.6,
+            insertion_m=(0.025, 0.04),
+            tip_clearance_m=0.005,
         )
     )
     return c
@@ -163,6 +171,13 @@ def generator_config(c) -> datagen.GeneratorConfig:
         obstacle_gap_m=tuple(float(x) for x in g.obstacle_gap_m),
         object_height_m=tuple(float(x) for x in g.object_height_m),
         free_jitter_m=float(g.free_jitter_m),
+        reference=str(g.reference),
+        neighbour_height_m=tuple(float(x) for x in g.neighbour_height_m),
+        low_neighbour_fraction=float(g.low_neighbour_fraction),
+        tip_margin_m=float(g.tip_margin_m),
+        insertion_fraction=float(g.insertion_fraction),
+        insertion_m=tuple(float(x) for x in g.insertion_m),
+        tip_clearance_m=float(g.tip_clearance_m),
     )
 
 

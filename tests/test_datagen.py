@@ -136,3 +136,81 @@ def test_bad_generator_config():
         datagen.GeneratorConfig(obstacle_gap_m=(0.1, 0.05))
     with pytest.raises(ValueError, match="background"):
         datagen.GeneratorConfig(background_m=(0.05, 0.1))
+
+
+def np_tip_height(object_height, fraction=0.6, insertion=(0.025, 0.04), clearance=0.005):
+    """The planner's insertion rule, written out: tips go ``fraction`` of the height below
+    the top, between ``insertion`` limits, and stay ``clearance`` above the table."""
+    return max(object_height - min(max(fraction * object_height, insertion[0]), insertion[1]), clearance)
+
+
+def test_tip_rule_is_the_planners():
+    from idt_jax import planner
+
+    g, p = datagen.GeneratorConfig(), planner.PlannerConfig()
+    assert g.insertion_fraction == p.insertion_fraction and g.tip_clearance_m == p.table_clearance_m
+    assert g.insertion_m == (p.insertion_m, p.finger_length_m - p.palm_clearance_m)
+    for h in (0.01, 0.03, 0.05, 0.08, 0.15):
+        top, table = 0.5, 0.5 + h
+        planned = min(top + float(planner.insertion_depth(h, p)), table - p.table_clearance_m)
+        assert float(datagen.tip_height(h, g)) == pytest.approx(table - planned, abs=1e-7)
+        assert float(datagen.tip_height(h, g)) == pytest.approx(np_tip_height(h), abs=1e-7)
+
+
+def test_tip_referenced_tiles_read_what_the_pads_would_hit():
+    """With the table at a fixed 0.6 m: the tips at the planner's height for the drawn
+    object; every obstacle cell a neighbour taller than the tips by the margin (within the
+    configured heights), every free one lower by the margin; the tile reads (tip depth -
+    cell depth) / 0.1 m per area, so negative exactly where the pattern says obstacle; the
+    labels are the rule's for the pattern."""
+    cfg = datagen.GeneratorConfig(reference="tip", background_m=(0.6, 0.6))
+    layout, n = IAF17, 4000
+    tiles, labels, patterns, depth = (np.asarray(a) for a in jax.jit(
+        datagen.generate_with_patterns, static_argnums=(1, 2, 3))(jax.random.PRNGKey(3), n, layout, cfg))
+    ring = np.asarray(layout.ring_area)
+    obstacle = np.array([bits(int(p), layout.n_ring) for p in patterns])
+    height = 0.6 - depth  # every area's height above the table
+    obj = height[:, layout.object_area]
+    tip = np.array([np_tip_height(h) for h in obj])
+    assert np.all((obj >= 0.01 - 1e-6) & (obj <= 0.15 + 1e-6))
+    cell = height[:, ring]
+    tall, free = cell[obstacle], cell[~obstacle]
+    tip_of_tall, tip_of_free = np.broadcast_to(tip[:, None], cell.shape)[obstacle], np.broadcast_to(tip[:, None], cell.shape)[~obstacle]
+    assert np.all(tall >= np.maximum(0.01, tip_of_tall + 0.005) - 1e-5)
+    assert np.all(tall <= np.maximum(0.15, tip_of_tall + 0.005) + 1e-5)
+    assert np.all((free >= -1e-6) & (free <= tip_of_free - 0.005 + 1e-5))
+    assert np.mean(free > 0.015 + 1e-4) > 0.1  # some free cells are low neighbours, not the table
+    # The tile, area by area, against (tip depth - depth) / 0.1.
+    px = np.asarray(layout.pixel_area)
+    first_pixel = {a: tuple(np.argwhere(px == a)[0]) for a in range(layout.n_areas)}
+    expected = (depth - (0.6 - tip)[:, None]) / 0.1
+    for a, (r, c) in first_pixel.items():
+        np.testing.assert_allclose(tiles[:, r, c], expected[:, a], atol=1e-5)
+    for k, a in enumerate(ring):
+        r, c = first_pixel[int(a)]
+        assert np.all(tiles[obstacle[:, k], r, c] < 0) and np.all(tiles[~obstacle[:, k], r, c] > 0)
+    ref = [rule_label_deg(list(o), layout.n_ring) for o in obstacle[:300]]
+    assert list(datagen.class_angles_deg(layout)[labels[:300]]) == ref
+
+
+def test_tip_referenced_tiles_do_not_depend_on_the_table_depth():
+    """Measured from the tips, the same heights at another camera distance give the same
+    tile: a near and a far background draw the same values (up to float rounding)."""
+    layout = IAF17
+    patterns = np.array([0, 0x00FF, 0x0F0F], np.int32)
+    near = datagen.GeneratorConfig(reference="tip", background_m=(0.45, 0.45))
+    far = datagen.GeneratorConfig(reference="tip", background_m=(0.85, 0.85))
+    a = np.asarray(datagen.tiles_of_patterns(jax.random.PRNGKey(0), patterns, layout, near))
+    b = np.asarray(datagen.tiles_of_patterns(jax.random.PRNGKey(0), patterns, layout, far))
+    np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_bad_tip_generator_config():
+    with pytest.raises(ValueError, match="reference"):
+        datagen.GeneratorConfig(reference="floor")
+    with pytest.raises(ValueError, match="neighbour_height_m"):
+        datagen.GeneratorConfig(neighbour_height_m=(0.1, 0.05))
+    with pytest.raises(ValueError, match="insertion"):
+        datagen.GeneratorConfig(insertion_m=(0.0, 0.04))
+    with pytest.raises(ValueError, match="low_neighbour_fraction"):
+        datagen.GeneratorConfig(low_neighbour_fraction=1.5)
