@@ -292,16 +292,25 @@ def load_model(path) -> tuple[GPEM, dict]:
     return template.replace(params=jax.tree.map(jnp.asarray, params)), meta
 
 
-def load_pretrained(layout: TileLayout | str = tiles_lib.IAF17) -> GPEM:
-    """The GPEM shipped inside the package for ``layout`` (IAF17 or MAF9)."""
-    name = layout if isinstance(layout, str) else layout.name
-    tiles_lib.get_layout(name)
-    model, _ = load_model(WEIGHTS_DIR / name)
+SHIPPED = ("iaf17", "maf9", "iaf17_tip")
+"""The GPEMs in ``idt_jax/weights``: the paper's IAF17 and MAF9 tiles (named by layout), and
+``iaf17_tip``, IAF17 tiles referenced to the finger-tip depth (the ``idt_plus`` planner)."""
+
+
+def _shipped_name(name: TileLayout | str) -> str:
+    name = name if isinstance(name, str) else name.name
+    if name not in SHIPPED:
+        raise ValueError(f"no shipped GPEM named {name!r}; shipped: {SHIPPED}")
+    return name
+
+
+def load_pretrained(name: TileLayout | str = tiles_lib.IAF17) -> GPEM:
+    """A GPEM shipped inside the package, by layout (IAF17, MAF9) or by name (:data:`SHIPPED`)."""
+    model, _ = load_model(WEIGHTS_DIR / _shipped_name(name))
     return model
 
 
-def pretrained_metadata(layout: TileLayout | str = tiles_lib.IAF17) -> dict:
+def pretrained_metadata(name: TileLayout | str = tiles_lib.IAF17) -> dict:
     """Training config, accuracy and provenance recorded with a shipped checkpoint."""
-    name = layout if isinstance(layout, str) else layout.name
-    _, meta = load_model(WEIGHTS_DIR / name)
+    _, meta = load_model(WEIGHTS_DIR / _shipped_name(name))
     return meta

@@ -61,9 +61,12 @@ from idt_jax.label_stats import LabelStats, label_stats
 from idt_jax.mask_geometry import MaskGeometry, mask_geometry, masked_min_max, window_geometry  # noqa: F401 (API)
 from idt_jax.numerics import full_precision
 from idt_jax.proposals import BRANCH_BASELINE, BRANCH_DIVIDED, BRANCH_WHOLE, PROPOSALS, Proposal, Window  # noqa: F401
-from idt_jax.proposals import grasp_quality  # noqa: F401 (API)
+from idt_jax import proposals as proposals_lib
+from idt_jax.proposals import finger_tip_depth, grasp_quality, member_top_depth  # noqa: F401 (API)
 
-METHODS = ("idt", "maf", "pca")
+METHODS = ("idt", "maf", "pca", "idt_plus")
+"""The paper's three methods, then ``idt_plus`` (beyond the paper: tip-referenced tiles)."""
+PAPER_METHODS = METHODS[:3]
 REASONS = (
     "ok",
     "empty_mask",
@@ -238,10 +241,11 @@ def _shipped(layout_name: str) -> gpem.GPEM:
 def default_params(method: str):
     """The shipped GPEM a method uses (None for pca)."""
     _check_method(method)
-    return {"idt": lambda: _shipped("iaf17"), "maf": lambda: _shipped("maf9"), "pca": lambda: None}[method]()
+    shipped = {"idt": "iaf17", "maf": "maf9", "idt_plus": "iaf17_tip"}
+    return _shipped(shipped[method]) if method in shipped else None
 
 
-METHOD_LAYOUT = {"idt": "iaf17", "maf": "maf9"}
+METHOD_LAYOUT = {"idt": "iaf17", "maf": "maf9", "idt_plus": "iaf17"}
 
 
 def _check_method(method, params=None):
@@ -486,8 +490,7 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     center, angle = p.center, p.angle
 
     # Angle, with a fallback to another free direction when the object is too wide.
-    top_depth = jnp.min(jnp.where(p.member & ok_w, d_w, jnp.inf))
-    top_depth = jnp.where(jnp.isfinite(top_depth), top_depth, win.object_depth)
+    top_depth = member_top_depth(win, p.member)
     m_per_sample = top_depth / k.fx * pixel
     # Metric extents: back-project every window pixel with its own depth (holes: the top's).
     d_metric = jnp.where(ok_w, d_w, top_depth)
@@ -517,8 +520,7 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     shift_m = 0.5 * (chord_lo[choice] + chord_hi[choice])
     closing_uv = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
     center = c + (center_m + shift_m * closing_uv) * f / top_depth
-    grasp_depth = top_depth + insertion_depth(jnp.where(background > 0, background - top_depth, 0.0), config)
-    grasp_depth = jnp.where(background > 0, jnp.minimum(grasp_depth, background - config.table_clearance_m), grasp_depth)
+    grasp_depth = finger_tip_depth(top_depth, background, config)
 
     no_free = (background - p.tile_reference) > config.obstacle_threshold_m  # pca: reference = background
     no_window_depth = ~jnp.any(p.member & ok_w)
@@ -597,14 +599,9 @@ def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
 
 
 def insertion_depth(height_m, config: PlannerConfig = PlannerConfig()):
-    """How far below an object's top (metres) the finger tips go, for an object standing
-    ``height_m`` above the table: ``insertion_fraction`` of its height (at or below the
-    equator of round objects, where a squeeze does not push them out), at least
-    ``insertion_m``, and at most the finger length less ``palm_clearance_m`` (the palm
-    stays off the top). The caller also keeps the tips ``table_clearance_m`` above the table."""
-    return jnp.clip(
-        config.insertion_fraction * height_m, config.insertion_m, config.finger_length_m - config.palm_clearance_m
-    )
+    """How far below an object's top (metres) the finger tips go (see
+    :func:`idt_jax.proposals.insertion_depth`), with the default config."""
+    return proposals_lib.insertion_depth(height_m, config)
 
 
 @full_precision

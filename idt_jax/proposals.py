@@ -7,6 +7,9 @@ to the middle of the chord, sets the depth and decides validity.
   ratio is at least the threshold, of the best subarea of the divided box by GQ.
 * :func:`propose_maf` (reference [10]): MAF9 tile of the mask's axis-aligned box.
 * :func:`propose_pca`: the centroid, closing across the minor axis.
+* :func:`propose_idt_plus` (beyond the paper): :func:`propose_idt` with the tile measured
+  from the planned finger-tip depth, so its GPEM judges neighbours by whether the pads
+  would hit them.
 
 Every proposal sees the object through a :class:`Window` of samples and returns one
 :class:`Proposal`. Pure and jit-able.
@@ -139,10 +142,50 @@ def propose_maf(win: Window, model, config) -> Proposal:
     )
 
 
+def insertion_depth(height_m, config):
+    """How far below an object's top (metres) the finger tips go, for an object standing
+    ``height_m`` above the table: ``insertion_fraction`` of its height (at or below the
+    equator of round objects, where a squeeze does not push them out), at least
+    ``insertion_m``, and at most the finger length less ``palm_clearance_m`` (the palm
+    stays off the top). :func:`finger_tip_depth` also keeps the tips ``table_clearance_m``
+    above the table."""
+    return jnp.clip(
+        config.insertion_fraction * height_m, config.insertion_m, config.finger_length_m - config.palm_clearance_m
+    )
+
+
+def finger_tip_depth(top_depth, background, config):
+    """The planned finger-tip depth (metres along the camera axis) below an object whose top
+    is at ``top_depth`` over a table at ``background`` (0 = no table estimate: the insertion
+    of an object of height 0, no table limit)."""
+    tip = top_depth + insertion_depth(jnp.where(background > 0, background - top_depth, 0.0), config)
+    return jnp.where(background > 0, jnp.minimum(tip, background - config.table_clearance_m), tip)
+
+
+def member_top_depth(win: Window, member):
+    """The shallowest reading among the ``member`` samples (the object's mean depth when
+    they hold none): the top the grasp depth is measured from."""
+    top = jnp.min(jnp.where(member & tiles_lib.valid_depth(win.depth), win.depth, jnp.inf))
+    return jnp.where(jnp.isfinite(top), top, win.object_depth)
+
+
 def propose_idt(win: Window, model, config) -> Proposal:
     """IAF17 of the rotated box (branch 0) or, when ``r_f >= free_ratio_threshold``, of the
     subarea of the divided box with the largest GQ (branch 1); the GPEM's angle in the PCA
     frame."""
+    return _propose_iaf17(win, model, config, tip_referenced=False)
+
+
+def propose_idt_plus(win: Window, model, config) -> Proposal:
+    """:func:`propose_idt` with a tip-referenced tile (:func:`idt_jax.tiles.normalise_to_level`
+    at the planned finger-tip depth below the chosen area's top): its GPEM (trained on
+    ``generator.reference="tip"`` tiles, configs/idt_plus.py) sees a neighbour as an
+    obstacle exactly when the pads would hit it, and the too-wide fallback turns only to
+    directions whose ring cells lie below the tips."""
+    return _propose_iaf17(win, model, config, tip_referenced=True)
+
+
+def _propose_iaf17(win: Window, model, config, tip_referenced: bool) -> Proposal:
     layout = tiles_lib.IAF17
     geo, pixel = win.geometry, win.pixel
     xmin, xmax, ymin, ymax = geo.box
@@ -166,22 +209,32 @@ def propose_idt(win: Window, model, config) -> Proposal:
     best = jnp.argmax(c_gq)
     divided = (geo.free_ratio >= config.free_ratio_threshold) & jnp.any(c_valid)
     pick = jnp.where(divided, best + 1, 0)
+    member = jnp.where(divided, c_of_pixel == best, win.mask)
     tile = tiles_lib.tile_from_means(mean[pick], count[pick], layout)
-    angle_obj = gpem.predict_angle(model, tile.image[None])[0]
-    alt_angles, alt_free = _tile_alternatives(tile, layout, phi, config.obstacle_threshold_m)
+    if tip_referenced:
+        tip = finger_tip_depth(member_top_depth(win, member), win.background, config)
+        values, _, _ = tiles_lib.normalise_to_level(tile.area_depth, tile.valid, tip, layout)
+        image = tiles_lib.render_tile(values, layout)
+        ring_free = tile.area_depth[jnp.asarray(layout.ring_area)] > tip  # the pads pass above
+        alt_angles = camera_lib.wrap_half_pi(jnp.asarray(datagen.class_angles_rad(layout)) + phi)
+        alt_free = _free_classes(ring_free, layout)
+    else:
+        image = tile.image
+        alt_angles, alt_free = _tile_alternatives(tile, layout, phi, config.obstacle_threshold_m)
+    angle_obj = gpem.predict_angle(model, image[None])[0]
     return Proposal(
         center=jnp.concatenate([geo.box_center[None], c_center])[pick],
         angle=camera_lib.wrap_half_pi(angle_obj + phi),
         quality=jnp.where(divided, c_gq[best], gq[0]),
         tile_reference=tile.reference,
-        member=jnp.where(divided, c_of_pixel == best, win.mask),
+        member=member,
         branch=jnp.where(divided, BRANCH_DIVIDED, BRANCH_WHOLE).astype(jnp.int32),
         alt_angles=alt_angles,
         alt_free=alt_free,
     )
 
 
-PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca}
+PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca, "idt_plus": propose_idt_plus}
 
 
 def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):
@@ -202,7 +255,12 @@ def ring_stats(area_depth, valid, layout):
 
 def free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
     """(P,) bool: classes whose two ring cells read as free in this tile."""
-    free = tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m
+    return _free_classes(tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m, layout)
+
+
+def _free_classes(ring_free, layout):
+    """(R,) bool free ring cells -> (P,) bool: classes whose two ring cells are both free."""
+    free = ring_free
     p = layout.n_pairs
     pair_free = free[:p] & free[p:]
     cls = datagen.class_of_pair(layout)

@@ -29,7 +29,7 @@ def main():
     depth, seg = draw_scene(np.random.default_rng(args.seed))
     cfg = planner.PlannerConfig()
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
-    for ax, method in zip(axes, planner.METHODS):
+    for ax, method in zip(axes, planner.PAPER_METHODS):
         g = planner.plan_scene(depth, seg, method=method, max_objects=5)
         ax.imshow(depth, cmap="viridis_r")
         for i in range(5):

@@ -49,6 +49,27 @@ def test_shipped_weights_accuracy(layout):
     np.testing.assert_allclose(ang, datagen.class_angles_rad(layout)[np.asarray(labels)], atol=1e-6)
 
 
+@pytest.mark.slow  # the exhaustive accuracy, as above
+def test_shipped_tip_referenced_weights():
+    """The idt_plus GPEM: trained on tip-referenced IAF17 tiles (its recorded config says so
+    and rebuilds the generator), right on every labelled pattern drawn that way."""
+    import ml_collections
+
+    from idt_jax import training
+
+    model = gpem.load_pretrained("iaf17_tip")
+    meta = gpem.pretrained_metadata("iaf17_tip")
+    assert model.layout == IAF17 and meta["config"]["generator"]["reference"] == "tip"
+    generator = training.generator_config(ml_collections.ConfigDict(meta["config"]))
+    acc = gpem.exhaustive_accuracy(model, IAF17, config=generator)
+    assert acc >= 0.99 and meta["exhaustive_accuracy"] >= 0.99, acc
+
+
+def test_unknown_shipped_model_is_named():
+    with pytest.raises(ValueError, match="no shipped GPEM named 'iaf9'"):
+        gpem.load_pretrained("iaf9")
+
+
 def test_exhaustive_accuracy_rejects_other_layout():
     with pytest.raises(ValueError, match="layout"):
         gpem.exhaustive_accuracy(gpem.load_pretrained(MAF9), IAF17)

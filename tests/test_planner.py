@@ -568,3 +568,42 @@ def test_best_of_reports_the_present_objects_reason():
     depth = np.where(seg > 0, TOP, TABLE).astype(np.float32)
     g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=4))
     assert bool(g.valid) and 100 <= float(g.u) <= 140
+
+
+@pytest.mark.parametrize("rot", [0.0, 25.0])
+def test_idt_plus_judges_neighbours_by_the_finger_tips(rot):
+    """A 100 mm object (tips planned 60 mm above the table) hemmed in except ring cells k
+    and k + 8: neighbours 80 mm tall (above the tips) leave pair k the only free direction;
+    30 mm tall (the pads pass above them), every direction is free and the grasp closes
+    across the minor axis, as for an isolated object."""
+    top, tall, low = TABLE - 0.10, TABLE - 0.08, TABLE - 0.03
+    tip = top + min(max(CFG.insertion_fraction * 0.10, CFG.insertion_m), CFG.finger_length_m - CFG.palm_clearance_m)
+    assert tall < tip < low  # the scene is what the docstring says
+    angles_deg = datagen.pair_angles_deg(IAF17)
+    for k in (1, 3, 6):
+        mask, obstacles = hemmed_in(k, rot)
+        for neighbour, expect in ((tall, angles_deg[k] + rot), (low, rot)):
+            depth = np.full((H, W), TABLE, np.float32)
+            depth[obstacles] = neighbour
+            depth[mask] = top
+            g = planner.plan_grasp(depth, mask, method="idt_plus")
+            assert bool(g.valid), (k, neighbour, g.reason_name())
+            assert abs(float(g.depth) - tip) < 1e-4
+            assert angle_diff_deg(math.degrees(float(g.angle)), expect) < 1.0, (k, neighbour, math.degrees(float(g.angle)), expect)
+
+
+def test_idt_plus_tile_is_measured_from_the_finger_tips():
+    """The tip-referenced normalisation against a NumPy statement: (area depth - tip depth)
+    / 0.1 m, an empty area filled with free space; the tip 40 mm below a 100 mm object's top."""
+    from idt_jax import proposals, tiles
+
+    top = TABLE - 0.10
+    tip = float(proposals.finger_tip_depth(jnp.float32(top), jnp.float32(TABLE), CFG))
+    area_depth = np.array([TABLE, 0.0, TABLE - 0.08])  # a free cell, an empty one, a blocked one
+    values, filled, level = tiles.normalise_to_level(
+        jnp.asarray([*area_depth, *([TABLE] * (IAF17.n_areas - 3))], jnp.float32),
+        jnp.asarray([True, False, True] + [True] * (IAF17.n_areas - 3)), jnp.float32(tip), IAF17)
+    v = np.asarray(values)
+    np.testing.assert_allclose(v[:3], [(TABLE - tip) / 0.1, (TABLE - tip) / 0.1, (TABLE - 0.08 - tip) / 0.1], atol=1e-5)
+    assert v[0] > 0 > v[2] and float(level) == pytest.approx(tip)
+    assert tip == pytest.approx(top + 0.04, abs=1e-6)  # 60% of 100 mm, capped at 40 mm

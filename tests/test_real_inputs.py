@@ -147,7 +147,7 @@ def test_non_finite_or_altered_weights_are_refused_at_load(tmp_path):
     with pytest.raises(gpem.CheckpointError, match="checksum"):
         gpem.load_model(tmp_path / "good")
     # The shipped weights carry and pass their checksums.
-    for name in ("iaf17", "maf9"):
+    for name in gpem.SHIPPED:
         assert len(gpem.pretrained_metadata(name)["sha256"]) == 64
 
 
