@@ -607,3 +607,14 @@ def test_idt_plus_tile_is_measured_from_the_finger_tips():
     np.testing.assert_allclose(v[:3], [(TABLE - tip) / 0.1, (TABLE - tip) / 0.1, (TABLE - 0.08 - tip) / 0.1], atol=1e-5)
     assert v[0] > 0 > v[2] and float(level) == pytest.approx(tip)
     assert tip == pytest.approx(top + 0.04, abs=1e-6)  # 60% of 100 mm, capped at 40 mm
+
+
+def test_idt_plus_is_a_policy_that_plans_on_the_synthetic_scene():
+    from idt_jax import policies
+    from idt_jax.synthetic import draw_scene
+
+    depth, seg = draw_scene(np.random.default_rng(0))
+    assert "idt_plus" in policies.names()
+    policy = policies.make("idt_plus", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
+    g = jax.jit(policy)(jnp.asarray(depth), jnp.asarray(seg), jax.random.PRNGKey(0))
+    assert bool(g.valid) and int(seg[int(round(float(g.v))), int(round(float(g.u)))]) > 0
