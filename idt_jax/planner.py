@@ -599,8 +599,8 @@ def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
 
 
 def insertion_depth(height_m, config: PlannerConfig = PlannerConfig()):
-    """How far below an object's top (metres) the finger tips go (see
-    :func:`idt_jax.proposals.insertion_depth`), with the default config."""
+    """How far below an object's top (metres) the finger tips go for an object ``height_m``
+    tall (:func:`idt_jax.proposals.insertion_depth`, which the planner uses)."""
     return proposals_lib.insertion_depth(height_m, config)
 
 

@@ -87,10 +87,16 @@ class Proposal:
     alt_free: jax.Array
 
 
-def _tile_alternatives(tile, layout, rotation, threshold_m):
-    """(image angles, free) of every class of ``layout``'s tile, in image radians."""
+def _tile_alternatives(ring_free, layout, rotation):
+    """(image angles, free) of every class of ``layout``, in image radians, from which ring
+    cells are free ((R,) bool)."""
     cls = jnp.asarray(datagen.class_angles_rad(layout))
-    return camera_lib.wrap_half_pi(cls + rotation), free_class_mask(tile, layout, threshold_m)
+    return camera_lib.wrap_half_pi(cls + rotation), _free_classes(ring_free, layout)
+
+
+def _ring_free_of_tile(tile, layout, threshold_m):
+    """(R,) bool: ring cells less than ``threshold_m`` shallower than the tile's reference."""
+    return tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m
 
 
 def propose_pca(win: Window, model, config) -> Proposal:
@@ -129,7 +135,7 @@ def propose_maf(win: Window, model, config) -> Proposal:
     angle_obj = gpem.predict_angle(model, tile.image[None])[0]
     rot = jnp.float32(0.0)
     d_env, d_obj = ring_stats(tile.area_depth, tile.valid, layout)
-    alt_angles, alt_free = _tile_alternatives(tile, layout, rot, config.obstacle_threshold_m)
+    alt_angles, alt_free = _tile_alternatives(_ring_free_of_tile(tile, layout, config.obstacle_threshold_m), layout, rot)
     return Proposal(
         center=area.center,
         angle=camera_lib.wrap_half_pi(angle_obj + rot),
@@ -216,11 +222,10 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool) -> Proposal
         values, _, _ = tiles_lib.normalise_to_level(tile.area_depth, tile.valid, tip, layout)
         image = tiles_lib.render_tile(values, layout)
         ring_free = tile.area_depth[jnp.asarray(layout.ring_area)] > tip  # the pads pass above
-        alt_angles = camera_lib.wrap_half_pi(jnp.asarray(datagen.class_angles_rad(layout)) + phi)
-        alt_free = _free_classes(ring_free, layout)
     else:
         image = tile.image
-        alt_angles, alt_free = _tile_alternatives(tile, layout, phi, config.obstacle_threshold_m)
+        ring_free = _ring_free_of_tile(tile, layout, config.obstacle_threshold_m)
+    alt_angles, alt_free = _tile_alternatives(ring_free, layout, phi)
     angle_obj = gpem.predict_angle(model, image[None])[0]
     return Proposal(
         center=jnp.concatenate([geo.box_center[None], c_center])[pick],
@@ -253,16 +258,10 @@ def ring_stats(area_depth, valid, layout):
     return d_env, area_depth[..., layout.object_area]
 
 
-def free_class_mask(tile: tiles_lib.Tile, layout, threshold_m):
-    """(P,) bool: classes whose two ring cells read as free in this tile."""
-    return _free_classes(tile.area_depth[jnp.asarray(layout.ring_area)] - tile.reference > -threshold_m, layout)
-
-
 def _free_classes(ring_free, layout):
     """(R,) bool free ring cells -> (P,) bool: classes whose two ring cells are both free."""
-    free = ring_free
     p = layout.n_pairs
-    pair_free = free[:p] & free[p:]
+    pair_free = ring_free[:p] & ring_free[p:]
     cls = datagen.class_of_pair(layout)
     return jnp.zeros(p, bool).at[jnp.asarray(cls)].set(pair_free)
 
