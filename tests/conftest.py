@@ -2,7 +2,7 @@
 
 * The ``slow`` marker: tests that compile MJX physics (minutes of XLA compilation on a
   CPU), run a training or a CLI process, or compile many planner configurations.
-  ``python -m pytest -m "not slow"`` is the quick tier (about 2 minutes on 2 cores).
+  ``python -m pytest -m "not slow"`` is the quick tier (no MJX physics).
 * Workers: pytest-xdist distributes by ``xdist_group``; every test without a group gets
   its module's name, so a module's fixtures (compiled once) stay on one worker, and modules
   that share a session fixture can name one group and one worker.
