@@ -238,14 +238,21 @@ def render_area_depths(depth, layout: TileLayout):
     return tiles_lib.render_tile(values, layout)
 
 
-def tiles_of_patterns(key, patterns, layout: TileLayout, config: GeneratorConfig = GeneratorConfig()):
-    """Rendered, normalised tiles (N, S, S) for (N,) obstacle patterns, random depths
-    (referenced as ``config.reference`` says)."""
+def _tiles_and_depths(key, patterns, layout: TileLayout, config: GeneratorConfig):
+    """(N,) obstacle patterns -> (rendered tiles (N, S, S), their area depths (N, A) metres),
+    referenced as ``config.reference`` says."""
     if config.reference == "tip":
         depth, tip_depth = tip_area_depths_of_patterns(key, patterns, layout, config)
         values, _, _ = tiles_lib.normalise_to_level(depth, jnp.ones_like(depth, bool), tip_depth, layout)
-        return tiles_lib.render_tile(values, layout)
-    return render_area_depths(area_depths_of_patterns(key, patterns, layout, config), layout)
+        return tiles_lib.render_tile(values, layout), depth
+    depth = area_depths_of_patterns(key, patterns, layout, config)
+    return render_area_depths(depth, layout), depth
+
+
+def tiles_of_patterns(key, patterns, layout: TileLayout, config: GeneratorConfig = GeneratorConfig()):
+    """Rendered, normalised tiles (N, S, S) for (N,) obstacle patterns, random depths
+    (referenced as ``config.reference`` says)."""
+    return _tiles_and_depths(key, patterns, layout, config)[0]
 
 
 def sample_patterns(key, n: int, layout: TileLayout) -> tuple[jax.Array, jax.Array]:
@@ -272,9 +279,5 @@ def generate_with_patterns(key, n: int, layout: TileLayout, config: GeneratorCon
     """Like :func:`generate` but also returns the (n,) patterns and (n, A) area depths."""
     k_pat, k_depth = jax.random.split(key)
     patterns, labels = sample_patterns(k_pat, n, layout)
-    if config.reference == "tip":
-        depth, tip_depth = tip_area_depths_of_patterns(k_depth, patterns, layout, config)
-        values, _, _ = tiles_lib.normalise_to_level(depth, jnp.ones_like(depth, bool), tip_depth, layout)
-        return tiles_lib.render_tile(values, layout), labels, patterns, depth
-    depth = area_depths_of_patterns(k_depth, patterns, layout, config)
-    return render_area_depths(depth, layout), labels, patterns, depth
+    tiles, depth = _tiles_and_depths(k_depth, patterns, layout, config)
+    return tiles, labels, patterns, depth

@@ -233,9 +233,9 @@ def _check_intrinsics(k: Intrinsics):
 
 
 @functools.lru_cache(maxsize=None)
-def _shipped(layout_name: str) -> gpem.GPEM:
+def _shipped(name: str) -> gpem.GPEM:
     with jax.ensure_compile_time_eval():  # may first be called while tracing; cache concrete arrays
-        return gpem.load_pretrained(layout_name)
+        return gpem.load_pretrained(name)
 
 
 def default_params(method: str):

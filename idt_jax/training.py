@@ -13,6 +13,7 @@ Config fields (ml_collections ConfigDict, see ``configs/paper.py``) are checked 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -67,22 +68,9 @@ def default_config() -> ml_collections.ConfigDict:
     c.heldout_samples = 10000
     c.exhaustive_every_epoch = True
     c.progress = True
-    c.generator = ml_collections.ConfigDict(
-        dict(
-            background_m=(0.40, 0.90),
-            obstacle_gap_m=(0.05, 0.10),
-            object_height_m=(0.01, 0.15),
-            free_jitter_m=0.015,
-            # The paper's tiles ("table"); "tip" for a tip-referenced GPEM (datagen docstring).
-            reference="table",
-            neighbour_height_m=(0.01, 0.15),
-            low_neighbour_fraction=0.3,
-            tip_margin_m=0.005,
-            insertion_fraction=0.6,
-            insertion_m=(0.025, 0.04),
-            tip_clearance_m=0.005,
-        )
-    )
+    # Every field of datagen.GeneratorConfig, at its defaults (the paper's tiles:
+    # reference "table"; "tip" for a tip-referenced GPEM, datagen's docstring).
+    c.generator = ml_collections.ConfigDict(dataclasses.asdict(datagen.GeneratorConfig()))
     return c
 
 
@@ -165,19 +153,18 @@ def validate_config(c: ml_collections.ConfigDict) -> None:
 
 
 def generator_config(c) -> datagen.GeneratorConfig:
-    g = c.generator
+    """``config.generator`` as a :class:`datagen.GeneratorConfig`, each field cast to its
+    default's type (ranges to tuples of floats: a config read back from JSON holds lists);
+    a field a recorded config predates takes its default."""
+    def cast(default, value):
+        if isinstance(default, tuple):
+            return tuple(float(x) for x in value)
+        return type(default)(value)
+
+    defaults = datagen.GeneratorConfig()
     return datagen.GeneratorConfig(
-        background_m=tuple(float(x) for x in g.background_m),
-        obstacle_gap_m=tuple(float(x) for x in g.obstacle_gap_m),
-        object_height_m=tuple(float(x) for x in g.object_height_m),
-        free_jitter_m=float(g.free_jitter_m),
-        reference=str(g.reference),
-        neighbour_height_m=tuple(float(x) for x in g.neighbour_height_m),
-        low_neighbour_fraction=float(g.low_neighbour_fraction),
-        tip_margin_m=float(g.tip_margin_m),
-        insertion_fraction=float(g.insertion_fraction),
-        insertion_m=tuple(float(x) for x in g.insertion_m),
-        tip_clearance_m=float(g.tip_clearance_m),
+        **{f.name: cast(getattr(defaults, f.name), c.generator.get(f.name, getattr(defaults, f.name)))
+           for f in dataclasses.fields(defaults)}
     )
 
 
