@@ -2,6 +2,10 @@
 
 Prints a progress bar, writes metrics, checkpoints and the final model to
 ``config.workdir``; the last line printed is ``exhaustive_accuracy=<float>``.
+
+A config with ``kind = "dense"`` (``configs/dense.py``) instead generates executed grasps in
+the clutter env and trains the dense ``ggcnn`` network on them (envs/grasp_data.py); its
+last line gives the held-out figures.
 """
 
 from absl import app, logging
@@ -23,6 +27,15 @@ def main(argv):
     config = _CONFIG.value
     if config is None:
         raise app.UsageError("--config is required, e.g. --config configs/quick.py")
+    if config.get("kind") == "dense":
+        from envs import grasp_data
+
+        result = grasp_data.train_dense(config)
+        h = result["final"]["heldout"]
+        print(f"trained on {result['train_attempts']:,} attempts in {result['wall_s']:.1f} s; model in {config.workdir}/model.msgpack")
+        print(f"heldout_top_decile_success={h['top_decile_success']:.4f} heldout_accuracy={h['accuracy']:.4f} "
+              f"base_rate={h['base_rate']:.4f}")
+        return
     result = training.train(config)
     print(
         f"trained {result['samples']:,} samples in {result['wall_s']:.1f} s; "

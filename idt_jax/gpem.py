@@ -19,27 +19,23 @@ through ``jit`` as an argument. :func:`load_pretrained` returns the shipped chec
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
-import pathlib
 from typing import Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import serialization, struct
+from flax import struct
 
-from idt_jax import datagen
+from idt_jax import datagen, model_files
 from idt_jax import tiles as tiles_lib
 from idt_jax.tiles import TileLayout
 
 HEADS = ("scalar", "bins", "doubled")
-WEIGHTS_DIR = pathlib.Path(__file__).parent / "weights"
+WEIGHTS_DIR = model_files.WEIGHTS_DIR
 
 
-class CheckpointError(RuntimeError):
-    """A model file is missing, unreadable or does not match the expected model."""
+CheckpointError = model_files.CheckpointError
 
 
 class GPEMNet(nn.Module):
@@ -242,54 +238,26 @@ def _count_correct(model, patterns, labels, seed, config):
 
 def save_model(path, model: GPEM, metadata: dict | None = None) -> None:
     """Writes ``<path>.msgpack`` (parameters) and ``<path>.json`` (architecture + metadata)."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blob = serialization.to_bytes(jax.device_get(model.params))
-    path.with_suffix(".msgpack").write_bytes(blob)
-    meta = {"architecture": model.architecture(), **(metadata or {}), "sha256": hashlib.sha256(blob).hexdigest()}
-    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    model_files.save(path, model.params, model.architecture(), metadata)
+
+
+def _template(arch: dict) -> GPEM:
+    return init(
+        jax.random.PRNGKey(0),
+        tiles_lib.get_layout(arch["layout"]),
+        arch["head"],
+        tuple(arch["features"]),
+        int(arch["kernel"]),
+        tuple(arch["dense"]),
+        int(arch.get("input_pool", 1)),
+    )
 
 
 def load_model(path) -> tuple[GPEM, dict]:
     """Reads a model written by :func:`save_model`; raises CheckpointError with the reason:
     a missing or corrupt file, weights whose SHA-256 differs from the one the JSON records,
     parameters of the wrong shapes, or parameters that are not all finite."""
-    path = pathlib.Path(path)
-    weights, meta_path = path.with_suffix(".msgpack"), path.with_suffix(".json")
-    for f in (weights, meta_path):
-        if not f.is_file():
-            raise CheckpointError(f"GPEM checkpoint file {f} does not exist")
-    try:
-        meta = json.loads(meta_path.read_text())
-        arch = meta["architecture"]
-        template = init(
-            jax.random.PRNGKey(0),
-            tiles_lib.get_layout(arch["layout"]),
-            arch["head"],
-            tuple(arch["features"]),
-            int(arch["kernel"]),
-            tuple(arch["dense"]),
-            int(arch.get("input_pool", 1)),
-        )
-    except (ValueError, KeyError, TypeError) as e:
-        raise CheckpointError(f"GPEM checkpoint metadata {meta_path} is corrupt: {e!r}") from e
-    blob = weights.read_bytes()
-    if "sha256" in meta and hashlib.sha256(blob).hexdigest() != meta["sha256"]:
-        raise CheckpointError(
-            f"GPEM checkpoint {weights} is corrupt or changed: its SHA-256 differs from the checksum {meta_path} "
-            "records (truncated, edited, or another model's weights)"
-        )
-    try:
-        params = serialization.from_bytes(template.params, blob)
-    except Exception as e:  # msgpack raises several unrelated types on corrupt bytes
-        raise CheckpointError(f"GPEM checkpoint {weights} is corrupt or does not match its metadata: {e!r}") from e
-    shapes_ok = jax.tree.map(lambda a, b: np.shape(a) == np.shape(b), template.params, params)
-    if not all(jax.tree.leaves(shapes_ok)):
-        raise CheckpointError(f"GPEM checkpoint {weights}: parameter shapes do not match {arch}")
-    finite = [bool(np.all(np.isfinite(np.asarray(x)))) for x in jax.tree.leaves(params)]
-    if not all(finite):
-        raise CheckpointError(f"GPEM checkpoint {weights} holds non-finite parameters (NaN or inf): a diverged training run?")
-    return template.replace(params=jax.tree.map(jnp.asarray, params)), meta
+    return model_files.load(path, _template, what="GPEM")
 
 
 SHIPPED = ("iaf17", "maf9", "iaf17_tip")

@@ -31,7 +31,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
-from idt_jax import planner
+from idt_jax import dense, planner
 
 Policy = Callable[[jax.Array, jax.Array, jax.Array], planner.Grasp]
 
@@ -100,3 +100,16 @@ def planner_policy(method: str, context: PolicyContext, params=None) -> Policy:
 
 for _method in planner.METHODS:
     register(_method)(lambda context, _m=_method: planner_policy(_m, context))
+
+
+@register("ggcnn")
+def dense_policy(context: PolicyContext, model: dense.DenseModel | None = None) -> Policy:
+    """The dense network (``idt_jax/dense.py``, shipped weights unless ``model`` is given):
+    the object pixel of highest predicted success, its predicted angle and opening."""
+    model = dense.load_pretrained() if model is None else model
+
+    def policy(depth, segmentation, key):
+        del key  # deterministic
+        return dense.plan_dense(model, depth, segmentation, context.planner_config)
+
+    return policy

@@ -1,0 +1,50 @@
+"""The ``ggcnn`` network trained on grasps executed in the clutter env (envs/grasp_data.py,
+idt_jax/dense.py): first the attempts are generated (on the device; written to
+``<workdir>/attempts.npz``), then the network trains on them.
+
+    python train.py --config configs/dense.py            # 1M attempts, one GPU
+    python train.py --config=configs/dense.py:quick      # CPU-sized (minutes; a weak network)
+    python train.py --config configs/dense.py --config.data_path=workdirs/dense/attempts.npz  # retrain only
+"""
+
+import ml_collections
+
+from envs import grasp_data
+from idt_jax import dense_training
+
+SIZES = ("", "quick", "fast")
+
+
+def get_config(size: str = ""):
+    if size not in SIZES:
+        raise ValueError(f"dense: the argument is one of {SIZES} ('' = GPU-sized), got {size!r}")
+    c = ml_collections.ConfigDict()
+    c.kind = "dense"  # train.py: the dense network, not a GPEM
+    c.workdir = "workdirs/dense" + (f"_{size}" if size else "")
+    c.data = grasp_data.default_config()
+    c.data_path = ""  # an attempts.npz of an earlier run: train on it, generate nothing
+    c.train = dense_training.default_config()
+    if size == "":
+        # 262,144 scenes x 4 attempts = 1,048,576 attempts; 4,096 worlds per vmapped call.
+        c.data.scenes = 262144
+        c.data.worlds_per_call = 4096
+        c.data.vmap_worlds = 0
+        c.train.batch_size = 512
+        c.train.steps = 20000
+        c.train.log_every = 1000
+    elif size == "quick":
+        c.data.scenes = 96
+        c.data.worlds_per_call = 16
+        c.train.batch_size = 64
+        c.train.steps = 1500
+        c.train.log_every = 250
+        c.train.heldout_fraction = 0.2
+    else:  # fast: the tests' size
+        c.data.scenes = 2
+        c.data.attempts_per_scene = 2
+        c.data.worlds_per_call = 2
+        c.train.batch_size = 4
+        c.train.steps = 4
+        c.train.log_every = 2
+        c.train.heldout_fraction = 0.5
+    return c

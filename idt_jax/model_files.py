@@ -1,0 +1,66 @@
+"""Model files: parameters as flax msgpack (``<path>.msgpack``) beside a JSON record
+(``<path>.json``: the architecture, the training config and provenance, and the weights'
+SHA-256). Shipped weights live in :data:`WEIGHTS_DIR`; the GPEM and the dense network
+both read and write through here."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pathlib
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization
+
+WEIGHTS_DIR = pathlib.Path(__file__).parent / "weights"
+
+
+class CheckpointError(RuntimeError):
+    """A model file is missing, unreadable or does not match the expected model."""
+
+
+def save(path, params, architecture: dict, metadata: dict | None = None) -> None:
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = serialization.to_bytes(jax.device_get(params))
+    path.with_suffix(".msgpack").write_bytes(blob)
+    meta = {"architecture": architecture, **(metadata or {}), "sha256": hashlib.sha256(blob).hexdigest()}
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def load(path, template_of: Callable[[dict], Any], what: str = "model") -> tuple[Any, dict]:
+    """-> (model, metadata). ``template_of(architecture)`` builds a freshly initialised model
+    (with ``.params`` and ``.replace``) of the recorded architecture. Raises CheckpointError
+    with the reason: a missing or corrupt file, weights whose SHA-256 differs from the one
+    the JSON records, parameters of the wrong shapes, or parameters that are not all finite."""
+    path = pathlib.Path(path)
+    weights, meta_path = path.with_suffix(".msgpack"), path.with_suffix(".json")
+    for f in (weights, meta_path):
+        if not f.is_file():
+            raise CheckpointError(f"{what} checkpoint file {f} does not exist")
+    try:
+        meta = json.loads(meta_path.read_text())
+        arch = meta["architecture"]
+        template = template_of(arch)
+    except (ValueError, KeyError, TypeError) as e:
+        raise CheckpointError(f"{what} checkpoint metadata {meta_path} is corrupt: {e!r}") from e
+    blob = weights.read_bytes()
+    if "sha256" in meta and hashlib.sha256(blob).hexdigest() != meta["sha256"]:
+        raise CheckpointError(
+            f"{what} checkpoint {weights} is corrupt or changed: its SHA-256 differs from the checksum {meta_path} "
+            "records (truncated, edited, or another model's weights)"
+        )
+    try:
+        params = serialization.from_bytes(template.params, blob)
+    except Exception as e:  # msgpack raises several unrelated types on corrupt bytes
+        raise CheckpointError(f"{what} checkpoint {weights} is corrupt or does not match its metadata: {e!r}") from e
+    shapes_ok = jax.tree.map(lambda a, b: np.shape(a) == np.shape(b), template.params, params)
+    if not all(jax.tree.leaves(shapes_ok)):
+        raise CheckpointError(f"{what} checkpoint {weights}: parameter shapes do not match {arch}")
+    finite = [bool(np.all(np.isfinite(np.asarray(x)))) for x in jax.tree.leaves(params)]
+    if not all(finite):
+        raise CheckpointError(f"{what} checkpoint {weights} holds non-finite parameters (NaN or inf): a diverged training run?")
+    return template.replace(params=jax.tree.map(jnp.asarray, params)), meta

@@ -1,0 +1,147 @@
+"""The dense (GG-CNN-style) grasp network: shapes, encodings, crops, augmentation and loss
+against plain NumPy statements; planning on the synthetic scene; bad inputs."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from idt_jax import dense, gpem, model_files, planner, policies, synthetic
+
+
+@pytest.fixture(scope="module")
+def model():
+    return dense.init(jax.random.PRNGKey(0))
+
+
+def test_output_maps_have_the_input_size(model):
+    for shape in [(3, dense.CROP_PX, dense.CROP_PX), (1, 240, 320), (2, 50, 70)]:
+        out = dense.apply(model, jnp.zeros(shape))
+        assert out.shape == shape + (len(dense.OUTPUTS),)
+        assert np.all(np.isfinite(np.asarray(out)))
+
+
+def test_angle_encoding_round_trips():
+    t = np.linspace(-math.pi / 2, math.pi / 2, 181, endpoint=False)
+    def circular_error(a):  # angles of closing lines: t and t + pi are the same line
+        return np.abs((np.asarray(a, np.float64) - t + math.pi / 2) % math.pi - math.pi / 2)
+
+    back = dense.decode_angle(jnp.cos(2 * t), jnp.sin(2 * t))
+    assert np.all(np.asarray(back) >= -math.pi / 2) and np.all(np.asarray(back) <= math.pi / 2)
+    assert circular_error(back).max() < 1e-5
+    assert circular_error(dense.decode_angle(jnp.cos(2 * (t + math.pi)), jnp.sin(2 * (t + math.pi)))).max() < 1e-4
+
+
+def test_crop_is_the_zero_padded_window():
+    rng = np.random.default_rng(0)
+    image = rng.uniform(0, 1, (30, 40)).astype(np.float32)
+    s = 16
+    for u, v in [(0, 0), (39, 29), (20.4, 10.6), (5, 25)]:
+        ui, vi = int(round(u)), int(round(v))
+        want = np.zeros((s, s), np.float32)
+        for r in range(s):
+            for c in range(s):
+                y, x = vi - s // 2 + r, ui - s // 2 + c
+                if 0 <= y < 30 and 0 <= x < 40:
+                    want[r, c] = image[y, x]
+        np.testing.assert_array_equal(np.asarray(dense.crop_at(jnp.asarray(image), u, v, s)), want)
+
+
+def test_heights_and_their_storage():
+    depth = np.array([[0.6, 0.55, 0.0], [np.nan, 0.62, 0.3]], np.float32)
+    h = np.asarray(dense.heights_of_depth(jnp.asarray(depth), 0.6))
+    want = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, 2.55]], np.float32)  # 5 cm; no reading; below table; saturated
+    np.testing.assert_allclose(h, want, atol=1e-6)
+    q = np.asarray(dense.quantise(jnp.asarray(h)))
+    assert q.dtype == np.uint8 and q.tolist() == [[0, 50, 0], [0, 0, 255]]
+    np.testing.assert_allclose(np.asarray(dense.dequantise(jnp.asarray(q))), want, atol=1e-6)
+
+
+def _bar(angle, s=dense.CROP_PX, length=20):
+    """A one-pixel line through the centre along ``angle`` (from +u towards -v)."""
+    img = np.zeros((s, s), np.float32)
+    c = s // 2
+    for r in range(-length, length + 1):
+        img[c - round(r * math.sin(angle)), c + round(r * math.cos(angle))] = 1.0
+    return img
+
+
+@pytest.mark.parametrize("angle", [math.pi / 4, 0.3, -1.2])
+def test_augment_turns_the_grasp_angle_with_the_crop(angle):
+    n = 16
+    crops = jnp.asarray(np.stack([_bar(angle)] * n))
+    out, turned = dense.augment(crops, jnp.full((n,), angle), jax.random.PRNGKey(1))
+    out, turned = np.asarray(out), np.asarray(turned)
+    c = dense.CROP_PX // 2
+    assert np.all(out[:, c, c] == 1.0)  # the grasp pixel stays the centre
+    for img, t in zip(out, turned):
+        assert -math.pi / 2 <= t < math.pi / 2
+        np.testing.assert_array_equal(img, _bar(t))  # the line now runs along the turned angle
+    assert len({round(float(t), 4) for t in turned}) > 1  # it did turn
+
+
+def test_loss_is_bce_plus_angle_and_width_on_successes():
+    rng = np.random.default_rng(2)
+    out = rng.normal(size=(6, 4)).astype(np.float32)
+    success = np.array([1, 0, 1, 0, 0, 1], np.float32)
+    angle = rng.uniform(-1.5, 1.5, 6).astype(np.float32)
+    width = rng.uniform(0.03, 0.08, 6).astype(np.float32)
+    labels = dense.AttemptLabels(jnp.asarray(success), jnp.asarray(angle), jnp.asarray(width))
+    got = float(dense.loss_fn(jnp.asarray(out), labels, 0.085, angle_weight=2.0, width_weight=0.5))
+    p = 1 / (1 + np.exp(-out[:, 0]))
+    bce = -np.mean(success * np.log(p) + (1 - success) * np.log(1 - p))
+    ang = (out[:, 1] - np.cos(2 * angle)) ** 2 + (out[:, 2] - np.sin(2 * angle)) ** 2
+    wid = (out[:, 3] - width / 0.085) ** 2
+    want = bce + (2.0 * np.sum(success * ang) + 0.5 * np.sum(success * wid)) / success.sum()
+    assert got == pytest.approx(want, rel=1e-5)
+
+
+def test_plan_dense_grasps_an_object_pixel_of_the_synthetic_scene(model):
+    depth, seg = synthetic.draw_scene(np.random.default_rng(0))
+    config = planner.PlannerConfig()  # 640 x 480, fx 615: planned on every 2nd pixel
+    assert dense.input_stride(model, config.intrinsics.fx) == 2
+    g = jax.jit(lambda d, s: dense.plan_dense(model, d, s, config))(jnp.asarray(depth), jnp.asarray(seg))
+    assert bool(g.valid) and g.reason_name() == "ok"
+    u, v = int(g.u), int(g.v)
+    assert seg[v, u] > 0 and float(g.surface_depth) == pytest.approx(float(depth[v, u]))
+    height = synthetic.TABLE_DEPTH_M - float(depth[v, u])
+    assert float(g.depth) == pytest.approx(float(depth[v, u]) + float(planner.insertion_depth(height, config)), abs=1e-6)
+    assert -math.pi / 2 <= float(g.angle) < math.pi / 2 and 0 <= float(g.width) <= config.gripper_stroke_m
+    # one object only: the grasp is on it; no object: invalid, not a crash
+    only = np.where(seg == 3, seg, 0)
+    g3 = dense.plan_dense(model, depth, only, config)
+    assert only[int(g3.v), int(g3.u)] == 3
+    g0 = dense.plan_dense(model, depth, np.zeros_like(seg), config)
+    assert not bool(g0.valid) and g0.reason_name() == "empty_mask"
+
+
+def test_ggcnn_is_a_registered_policy(model):
+    assert "ggcnn" in policies.names()
+    policy = policies.dense_policy(policies.PolicyContext(planner.PlannerConfig(), max_objects=5), model=model)
+    depth, seg = synthetic.draw_scene(np.random.default_rng(1))
+    g = policy(jnp.asarray(depth), jnp.asarray(seg), jax.random.PRNGKey(0))
+    assert bool(g.valid) and seg[int(g.v), int(g.u)] > 0
+
+
+def test_model_files_round_trip_and_refuse_others(model, tmp_path):
+    dense.save_model(tmp_path / "m", model, {"note": "test"})
+    back, meta = dense.load_model(tmp_path / "m")
+    assert meta["note"] == "test" and meta["architecture"]["kind"] == "dense"
+    x = jnp.asarray(np.random.default_rng(3).uniform(0, 1, (1, 64, 64)), jnp.float32)
+    np.testing.assert_array_equal(np.asarray(dense.apply(back, x)), np.asarray(dense.apply(model, x)))
+    gpem.save_model(tmp_path / "g", gpem.init(jax.random.PRNGKey(0), gpem.tiles_lib.IAF17))
+    with pytest.raises(model_files.CheckpointError, match="metadata"):
+        dense.load_model(tmp_path / "g")
+    with pytest.raises(model_files.CheckpointError, match="does not exist"):
+        dense.load_model(tmp_path / "nothing")
+
+
+def test_bad_architectures_and_names_are_refused():
+    with pytest.raises(ValueError, match="one length"):
+        dense.init(jax.random.PRNGKey(0), features=(8, 8), kernels=(3,))
+    with pytest.raises(ValueError, match="positive"):
+        dense.init(jax.random.PRNGKey(0), features=(8, 0), kernels=(3, 3))
+    with pytest.raises(ValueError, match="no shipped dense network"):
+        dense.load_pretrained("gqcnn")

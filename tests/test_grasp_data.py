@@ -1,0 +1,121 @@
+"""The self-supervised grasp data generator (envs/grasp_data.py) in the real MJX clutter
+env, and the dense network's training on its records. One scene, compiled once."""
+
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from configs import dense as dense_config
+from envs import clutter, grasp_data
+from idt_jax import dense, dense_training, planner
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+K = 3  # attempts per scene
+
+
+@pytest.fixture(scope="module")
+def generated():
+    c = dense_config.get_config("fast").data
+    c.scenes, c.attempts_per_scene, c.worlds_per_call = 1, K, 1
+    env = grasp_data.make_env(c)
+    gen = grasp_data.make_generator(env, c)
+    keys = grasp_data.scene_keys(c.seed, 0, 1)
+    p = gen.propose(keys)
+    info = gen.execute(p.state, p.grasp, p.target)
+    return c, env, gen, p, info
+
+
+@pytest.mark.slow
+def test_labels_agree_with_single_executed_attempts(generated):
+    """Each recorded grasp, executed again alone from the scene's settled state (the same
+    grasp in every attempt slot), ends as the record says: attempts do not leak into each
+    other and each label belongs to its own grasp."""
+    _, _, gen, p, info = generated
+    for k in range(K):
+        only_k = lambda x: jnp.repeat(x[:, k : k + 1], K, axis=1)
+        again = gen.execute(p.state, jax.tree.map(only_k, p.grasp), only_k(p.target))
+        for field in ("success", "reason", "target_object", "pads_free"):
+            want = np.asarray(getattr(info, field))[0, k]
+            np.testing.assert_array_equal(np.asarray(getattr(again, field))[0], np.full(K, want), err_msg=f"{field} of attempt {k}")
+
+
+@pytest.mark.slow
+def test_records_hold_the_crop_and_the_target_under_the_grasp(generated):
+    c, env, gen, p, info = generated
+    state = jax.tree.map(lambda x: x[0], p.state)
+    depth, seg = (np.asarray(a) for a in jax.jit(env.observe)(state))
+    background = float(planner.estimate_background(jnp.asarray(depth), env.planner_config()))
+    heights_mm = np.where(depth > 0, np.clip(np.round((background - depth) * 1000), 0, 255), 0)
+    s = dense.CROP_PX
+    padded = np.pad(heights_mm, s // 2)
+    records = grasp_data.records_of(p, info)
+    for k in range(K):
+        u, v = int(round(float(records.u[0, k]))), int(round(float(records.v[0, k])))
+        np.testing.assert_array_equal(np.asarray(records.crop[0, k]), padded[v : v + s, u : u + s])
+        assert int(p.target[0, k]) == seg[v, u]
+        assert seg[v, u] > 0 or not bool(records.success[0, k])  # nothing under the grasp: no success
+        assert -math.pi / 2 <= float(records.angle[0, k]) < math.pi / 2
+        assert 0 < float(records.width[0, k]) <= env.planner_config().gripper_stroke_m
+        assert float(records.depth[0, k]) > float(depth[v, u]) - 1e-6  # the tips go below the top
+    assert set(np.asarray(records.proposal).ravel()) <= set(range(len(grasp_data.PROPOSALS)))
+    assert np.asarray(records.reason).max() < len(clutter.ENV_REASONS)
+
+
+@pytest.mark.slow
+def test_the_network_trains_on_the_records_and_train_py_retrains_from_a_file(generated, tmp_path):
+    c, env, gen, p, info = generated
+    records = jax.tree.map(np.asarray, grasp_data.records_of(p, info))
+    arrays = {f: getattr(records, f).reshape((-1,) + getattr(records, f).shape[2:]) for f in grasp_data.AttemptRecords.__dataclass_fields__}
+    arrays["scene"] = np.array([0, 0, 1])  # hold out the last attempt as if it were another scene
+    summary = grasp_data.summarise(arrays)
+    assert summary["attempts"] == K and sum(v["attempts"] for v in summary["by_proposal"].values()) == K - summary["physics_errors"]
+    config = dense_config.get_config("fast")
+    grasp_data.save_dataset(tmp_path / "attempts.npz", arrays, summary, config.data)
+    assert json.loads((tmp_path / "attempts.json").read_text())["attempts"] == K
+    loaded = grasp_data.load_dataset(tmp_path / "attempts.npz")
+    for f, a in arrays.items():
+        np.testing.assert_array_equal(loaded[f], a)
+    result = dense_training.train(config.train, loaded, tmp_path / "run", log=lambda *_: None)
+    assert result["train_attempts"] == 2 and result["heldout_attempts"] == 1
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [2, 4] and all(np.isfinite(r["loss"]) for r in rows)
+    # train.py end to end on the saved file: no generation, a loadable model with provenance
+    out = subprocess.run(
+        [sys.executable, "train.py", "--config=configs/dense.py:fast", f"--config.data_path={tmp_path / 'attempts.npz'}",
+         f"--config.workdir={tmp_path / 'cli'}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "heldout_top_decile_success=" in out.stdout.splitlines()[-1]
+    model, meta = dense.load_model(tmp_path / "cli" / "model")
+    assert meta["data"]["attempts"] == K and meta["config"]["kind"] == "dense" and meta["train_attempts"] >= 1
+
+
+def test_bad_generator_configs_are_refused():
+    c = grasp_data.default_config()
+    for field, value, match in [("mix", (1.0, 0.0), "mix"), ("mix", (0.0, 0.0, 0.0), "mix"), ("mix", (-1.0, 1.0, 1.0), "mix"),
+                                ("width_range_m", (0.05, 0.02), "width_range_m"), ("attempts_per_scene", 0, "attempts_per_scene"),
+                                ("planner_method", "vgn", "planner_method")]:
+        bad = grasp_data.default_config()
+        bad[field] = value
+        with pytest.raises(ValueError, match=match):
+            grasp_data.check_config(bad)
+    grasp_data.check_config(c)
+    for size in dense_config.SIZES:  # every shipped size is a valid config
+        grasp_data.check_config(dense_config.get_config(size).data)
+        dense_training.check_config(dense_config.get_config(size).train)
+    with pytest.raises(ValueError, match="argument"):
+        dense_config.get_config("huge")
+    bad_train = dense_training.default_config()
+    bad_train.log_every = 3
+    with pytest.raises(ValueError, match="log_every"):
+        dense_training.check_config(bad_train)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        grasp_data.load_dataset("/nonexistent/attempts.npz")
