@@ -24,12 +24,10 @@ drawn from ``fold_in(PRNGKey(seed), s)`` whatever the call size.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import pathlib
 import time
-from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -47,9 +45,7 @@ PROPOSALS = ("planner", "jittered", "random")
 
 def default_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict()
-    # Clutter env overrides (envs.clutter.default_config). The settle after an attempt stays
-    # (no attempt follows from its end state, but on XLA's CPU backend a 1-step settle ran
-    # each attempt about 10x slower than the default 50 steps).
+    # Clutter env overrides (envs.clutter.default_config).
     c.env = ml_collections.ConfigDict(dict(object_set="exp2"), type_safe=False)
     c.scenes = 256
     c.attempts_per_scene = 4
@@ -74,6 +70,8 @@ class AttemptRecords:
     angle: jax.Array  # radians, planner convention
     width: jax.Array  # metres commanded
     depth: jax.Array  # finger-tip depth, metres
+    surface_depth: jax.Array  # depth of the top the grasp is measured from, metres
+    valid: jax.Array  # bool: the grasp was commanded (a visible object to grasp)
     proposal: jax.Array  # int32 index into PROPOSALS
     success: jax.Array  # bool
     reason: jax.Array  # int32 index into clutter.ENV_REASONS
@@ -81,6 +79,7 @@ class AttemptRecords:
     physics_error: jax.Array  # bool
     blocked_by: jax.Array  # int32 index into clutter.BLOCKED_BY
     pads_free: jax.Array  # bool: the pads at the commanded pose overlapped nothing (ground truth)
+    target: jax.Array  # int32 slot the outcome is attributed to (seen at the grasp pixel; 0 = table)
 
 
 def check_config(c) -> None:
@@ -136,47 +135,31 @@ def _grasp_at(u, v, angle, width, depth, background, pc):
 
 
 @struct.dataclass
-class Proposals:
-    """What the proposal stage hands the execution stage, per scene (leading axis B)."""
+class Replay:
+    """Grasps to execute instead of the drawn ones (for checks), per scene (leading axis B)."""
 
-    state: clutter.State  # the settled scene
     grasp: planner.Grasp  # (B, K) fields
-    target: jax.Array  # (B, K) int32 slot seen at the grasp pixel (0 = table)
-    proposal: jax.Array  # (B, K) int32 index into PROPOSALS
-    crop: jax.Array  # (B, K, S, S) uint8 mm
+    target: jax.Array  # (B, K) int32 slot to attribute the outcome to
+    enabled: jax.Array  # (B,) bool: replay these (else the drawn grasps run)
 
 
-@dataclasses.dataclass(frozen=True)
-class Generator:
-    """The two jitted stages of the generator (each compiled once per batch shape):
-
-    * ``propose(keys (B, 2)) -> Proposals``: reset and settle each scene, observe it, draw
-      ``attempts_per_scene`` grasps (``mix``) and crop the height image around each;
-    * ``execute(state, grasp, target) -> clutter.StepInfo`` (B, K): execute every grasp from
-      its scene's settled state.
-
-    ``generate(keys) -> AttemptRecords`` runs both. Kept as two programs so that a recorded
-    grasp can be executed again alone (the labels' test) through the same compiled code."""
-
-    propose: Callable
-    execute: Callable
-
-    def generate(self, keys) -> AttemptRecords:
-        p = self.propose(keys)
-        info = self.execute(p.state, p.grasp, p.target)
-        return records_of(p, info)
+def no_replay(n_scenes: int, attempts_per_scene: int) -> Replay:
+    z = jnp.zeros((n_scenes, attempts_per_scene), jnp.float32)
+    zi = jnp.zeros((n_scenes, attempts_per_scene), jnp.int32)
+    grasp = planner.Grasp(u=z, v=z, angle=z, width=z, depth=z, surface_depth=z, quality=z,
+                          valid=jnp.zeros_like(z, bool), branch=zi, reason=zi, free_ratio=z)
+    return Replay(grasp=grasp, target=zi, enabled=jnp.zeros(n_scenes, bool))
 
 
-def records_of(p: Proposals, info: clutter.StepInfo) -> AttemptRecords:
-    g = p.grasp
-    return AttemptRecords(
-        crop=p.crop, u=g.u, v=g.v, angle=g.angle, width=g.width, depth=g.depth, proposal=p.proposal,
-        success=info.success, reason=info.reason, target_object=info.target_object,
-        physics_error=info.reason == clutter.PHYSICS_ERROR, blocked_by=info.blocked_by, pads_free=info.pads_free,
-    )
+def make_generator(env: clutter.ClutterEnv, c):
+    """-> jitted ``generate(keys (B, 2), replay=None) -> AttemptRecords`` (B, K).
 
-
-def make_generator(env: clutter.ClutterEnv, c) -> Generator:
+    Each scene is reset and settled, observed, and ``attempts_per_scene`` grasps are drawn
+    (``mix``) and executed from its settled state, all in one compiled program (on XLA's CPU
+    backend, executing the grasps in a second program that takes the settled scenes as
+    arguments ran each attempt about 10x slower). ``replay`` (:class:`Replay`, data) executes
+    given grasps instead, in the same program: how the labels are checked against attempts
+    executed alone."""
     check_config(c)
     pc = env.planner_config()
     n = int(env.config.num_objects)
@@ -186,7 +169,8 @@ def make_generator(env: clutter.ClutterEnv, c) -> Generator:
     jitter_px, jitter_rad = float(c.jitter_px), math.radians(float(c.jitter_deg))
     k_attempts = int(c.attempts_per_scene)
 
-    def propose_scene(key):
+    def scene(args):
+        key, replay = args
         k_reset, k_attempts_key = jax.random.split(key)
         state = env.reset(k_reset)
         depth, seg = env.observe(state)
@@ -195,8 +179,10 @@ def make_generator(env: clutter.ClutterEnv, c) -> Generator:
         plans = planner.plan_scene(depth, seg, method=c.planner_method, params=params, config=pc, max_objects=n)
         slots = jnp.arange(1, n + 1)
         visible = state.present & jnp.any(seg[None] == slots[:, None, None], axis=(1, 2))
+        h, w = depth.shape
 
-        def one(k):
+        def attempt(inputs):
+            k, replay_grasp, replay_target = inputs
             k_kind, k_slot, k_rand, k_jit = jax.random.split(k, 4)
             slot = jax.random.categorical(k_slot, jnp.where(visible, 0.0, -jnp.inf)) + 1
             plan = jax.tree.map(lambda x: x[slot - 1], plans)
@@ -209,30 +195,50 @@ def make_generator(env: clutter.ClutterEnv, c) -> Generator:
             exact = plan.replace(quality=jnp.float32(0.0))
             grasp = jax.tree.map(lambda a, b, r: jnp.select([kind == 0, kind == 1], [a, b], r), exact, jittered, random)
             grasp = grasp.replace(valid=grasp.valid & jnp.any(visible))
-            h, w = depth.shape
             ui = jnp.clip(jnp.round(grasp.u).astype(jnp.int32), 0, w - 1)
             vi = jnp.clip(jnp.round(grasp.v).astype(jnp.int32), 0, h - 1)
-            crop = dense.quantise(dense.crop_at(heights, grasp.u, grasp.v))
-            return grasp, seg[vi, ui], kind.astype(jnp.int32), crop
+            target = seg[vi, ui]
+            grasp = jax.tree.map(lambda r, g: jnp.where(replay.enabled, r, g), replay_grasp, grasp)
+            target = jnp.where(replay.enabled, replay_target, target)
+            _, info = env.execute_grasp(state, grasp, target_slot=target)
+            return AttemptRecords(
+                crop=dense.quantise(dense.crop_at(heights, grasp.u, grasp.v)),
+                u=grasp.u, v=grasp.v, angle=grasp.angle, width=grasp.width, depth=grasp.depth,
+                surface_depth=grasp.surface_depth, valid=grasp.valid, proposal=kind.astype(jnp.int32), success=info.success, reason=info.reason,
+                target_object=info.target_object, physics_error=info.reason == clutter.PHYSICS_ERROR,
+                blocked_by=info.blocked_by, pads_free=info.pads_free, target=target.astype(jnp.int32),
+            )
 
-        grasp, target, kind, crop = jax.lax.map(one, jax.random.split(k_attempts_key, k_attempts))
-        return Proposals(state=state, grasp=grasp, target=target, proposal=kind, crop=crop)
-
-    def execute_scene(args):
-        state, grasps, targets = args
-        return jax.lax.map(lambda gt: env.execute_grasp(state, gt[0], target_slot=gt[1])[1], (grasps, targets))
+        return jax.lax.map(attempt, (jax.random.split(k_attempts_key, k_attempts), replay.grasp, replay.target))
 
     batch = int(c.vmap_worlds)
 
-    def over_worlds(fn, xs):
+    @jax.jit
+    def run(keys, replay):
+        xs = (keys, replay)
         if batch == 1:
-            return jax.lax.map(fn, xs)
-        return jax.lax.map(fn, xs, batch_size=batch or jax.tree.leaves(xs)[0].shape[0])
+            return jax.lax.map(scene, xs)
+        return jax.lax.map(scene, xs, batch_size=batch or keys.shape[0])
 
-    return Generator(
-        propose=jax.jit(lambda keys: over_worlds(propose_scene, keys)),
-        execute=jax.jit(lambda state, grasp, target: over_worlds(execute_scene, (state, grasp, target))),
+    def generate(keys, replay: Replay | None = None) -> AttemptRecords:
+        keys = jnp.asarray(keys)
+        return run(keys, no_replay(keys.shape[0], k_attempts) if replay is None else replay)
+
+    return generate
+
+
+def replay_of(records: AttemptRecords, attempt: int) -> Replay:
+    """A :class:`Replay` that executes attempt ``attempt`` of each scene's records in every
+    attempt slot (each copy alone from the settled scene)."""
+    take = lambda x: jnp.repeat(jnp.asarray(x)[:, attempt : attempt + 1], records.u.shape[1], axis=1)
+    zeros = jnp.zeros_like(take(records.u))
+    grasp = planner.Grasp(
+        u=take(records.u), v=take(records.v), angle=take(records.angle), width=take(records.width),
+        depth=take(records.depth), surface_depth=take(records.surface_depth), quality=zeros,
+        valid=take(records.valid), branch=jnp.full(zeros.shape, 2, jnp.int32),
+        reason=jnp.zeros(zeros.shape, jnp.int32), free_ratio=zeros,
     )
+    return Replay(grasp=grasp, target=take(records.target), enabled=jnp.ones(records.u.shape[0], bool))
 
 
 def scene_keys(seed: int, start: int, count: int) -> np.ndarray:
@@ -253,7 +259,7 @@ def generate_dataset(c, log=print) -> tuple[dict, dict]:
         count = min(int(c.worlds_per_call), int(c.scenes) - start)
         keys = scene_keys(int(c.seed), start, int(c.worlds_per_call))  # one static shape: one compilation
         t0 = time.perf_counter()
-        out = jax.tree.map(lambda x: np.asarray(x)[:count], generator.generate(keys))
+        out = jax.tree.map(lambda x: np.asarray(x)[:count], generator(keys))
         timings["other_calls_s" if chunks else "first_call_s"] += time.perf_counter() - t0
         chunks.append(out)
         log(f"grasp data: {start + count}/{c.scenes} scenes, {time.perf_counter() - t_start:.0f} s")

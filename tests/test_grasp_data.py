@@ -25,41 +25,39 @@ def generated():
     c = dense_config.get_config("fast").data
     c.scenes, c.attempts_per_scene, c.worlds_per_call = 1, K, 1
     env = grasp_data.make_env(c)
-    gen = grasp_data.make_generator(env, c)
+    generate = grasp_data.make_generator(env, c)
     keys = grasp_data.scene_keys(c.seed, 0, 1)
-    p = gen.propose(keys)
-    info = gen.execute(p.state, p.grasp, p.target)
-    return c, env, gen, p, info
+    return c, env, generate, keys, generate(keys)
 
 
 @pytest.mark.slow
 def test_labels_agree_with_single_executed_attempts(generated):
     """Each recorded grasp, executed again alone from the scene's settled state (the same
-    grasp in every attempt slot), ends as the record says: attempts do not leak into each
-    other and each label belongs to its own grasp."""
-    _, _, gen, p, info = generated
+    grasp in every attempt slot, through the same compiled program), ends as the record
+    says: attempts do not leak into each other and each label belongs to its own grasp."""
+    _, _, generate, keys, records = generated
     for k in range(K):
-        only_k = lambda x: jnp.repeat(x[:, k : k + 1], K, axis=1)
-        again = gen.execute(p.state, jax.tree.map(only_k, p.grasp), only_k(p.target))
-        for field in ("success", "reason", "target_object", "pads_free"):
-            want = np.asarray(getattr(info, field))[0, k]
-            np.testing.assert_array_equal(np.asarray(getattr(again, field))[0], np.full(K, want), err_msg=f"{field} of attempt {k}")
+        again = generate(keys, grasp_data.replay_of(records, k))
+        for field in ("success", "reason", "target_object", "pads_free", "blocked_by", "u", "v", "angle", "crop"):
+            want = np.asarray(getattr(records, field))[0, k]
+            got = np.asarray(getattr(again, field))[0]
+            np.testing.assert_array_equal(got, np.broadcast_to(want, got.shape), err_msg=f"{field} of attempt {k}")
 
 
 @pytest.mark.slow
 def test_records_hold_the_crop_and_the_target_under_the_grasp(generated):
-    c, env, gen, p, info = generated
-    state = jax.tree.map(lambda x: x[0], p.state)
+    c, env, generate, keys, records = generated
+    state = jax.jit(env.reset)(jax.random.split(jnp.asarray(keys[0]))[0])  # the generator's reset key
     depth, seg = (np.asarray(a) for a in jax.jit(env.observe)(state))
     background = float(planner.estimate_background(jnp.asarray(depth), env.planner_config()))
     heights_mm = np.where(depth > 0, np.clip(np.round((background - depth) * 1000), 0, 255), 0)
     s = dense.CROP_PX
     padded = np.pad(heights_mm, s // 2)
-    records = grasp_data.records_of(p, info)
     for k in range(K):
         u, v = int(round(float(records.u[0, k]))), int(round(float(records.v[0, k])))
-        np.testing.assert_array_equal(np.asarray(records.crop[0, k]), padded[v : v + s, u : u + s])
-        assert int(p.target[0, k]) == seg[v, u]
+        crop = np.asarray(records.crop[0, k]).astype(int)  # a reset compiled apart may round a height 1 mm off
+        assert np.abs(crop - padded[v : v + s, u : u + s]).max() <= 1 and np.mean(crop == padded[v : v + s, u : u + s]) > 0.99
+        assert int(records.target[0, k]) == seg[v, u]
         assert seg[v, u] > 0 or not bool(records.success[0, k])  # nothing under the grasp: no success
         assert -math.pi / 2 <= float(records.angle[0, k]) < math.pi / 2
         assert 0 < float(records.width[0, k]) <= env.planner_config().gripper_stroke_m
@@ -70,8 +68,8 @@ def test_records_hold_the_crop_and_the_target_under_the_grasp(generated):
 
 @pytest.mark.slow
 def test_the_network_trains_on_the_records_and_train_py_retrains_from_a_file(generated, tmp_path):
-    c, env, gen, p, info = generated
-    records = jax.tree.map(np.asarray, grasp_data.records_of(p, info))
+    c, env, generate, keys, records = generated
+    records = jax.tree.map(np.asarray, records)
     arrays = {f: getattr(records, f).reshape((-1,) + getattr(records, f).shape[2:]) for f in grasp_data.AttemptRecords.__dataclass_fields__}
     arrays["scene"] = np.array([0, 0, 1])  # hold out the last attempt as if it were another scene
     summary = grasp_data.summarise(arrays)
