@@ -155,11 +155,9 @@ def make_generator(env: clutter.ClutterEnv, c):
     """-> jitted ``generate(keys (B, 2), replay=None) -> AttemptRecords`` (B, K).
 
     Each scene is reset and settled, observed, and ``attempts_per_scene`` grasps are drawn
-    (``mix``) and executed from its settled state, all in one compiled program (on XLA's CPU
-    backend, executing the grasps in a second program that takes the settled scenes as
-    arguments ran each attempt about 10x slower). ``replay`` (:class:`Replay`, data) executes
-    given grasps instead, in the same program: how the labels are checked against attempts
-    executed alone."""
+    (``mix``) and executed from its settled state, all in one compiled program. ``replay``
+    (:class:`Replay`, data) executes given grasps instead, in the same program: how the
+    labels are checked against attempts executed alone, without a second compilation."""
     check_config(c)
     pc = env.planner_config()
     n = int(env.config.num_objects)

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from idt_jax import model_files
+from idt_jax import model_files, planner
 from idt_jax import proposals as proposals_lib
 from idt_jax.camera import wrap_half_pi
 from idt_jax.tiles import valid_depth
@@ -228,8 +228,6 @@ def plan_dense(model: DenseModel, depth, segmentation, config, min_height_m: flo
     predicted success probability). ``valid`` is False, reason ``empty_mask``, when no
     pixel is a candidate.
     """
-    from idt_jax import planner  # the planner imports nothing of this module
-
     stride = input_stride(model, config.intrinsics.fx)
     depth = jnp.asarray(depth, jnp.float32)
     background = planner.estimate_background(depth, config)
@@ -285,13 +283,23 @@ SHIPPED = ("ggcnn",)
 
 def load_pretrained(name: str = "ggcnn") -> DenseModel:
     """The dense network shipped in ``idt_jax/weights`` (trained by ``configs/dense.py``)."""
-    if name not in SHIPPED:
-        raise ValueError(f"no shipped dense network named {name!r}; shipped: {SHIPPED}")
-    model, _ = load_model(model_files.WEIGHTS_DIR / name)
+    model, _ = _load_shipped(name)
     return model
 
 
 def pretrained_metadata(name: str = "ggcnn") -> dict:
+    """Training config, data summary, held-out figures and provenance of the shipped weights."""
+    return _load_shipped(name)[1]
+
+
+def _load_shipped(name: str):
     if name not in SHIPPED:
         raise ValueError(f"no shipped dense network named {name!r}; shipped: {SHIPPED}")
-    return load_model(model_files.WEIGHTS_DIR / name)[1]
+    path = model_files.WEIGHTS_DIR / name
+    if not path.with_suffix(".msgpack").is_file():
+        raise model_files.CheckpointError(
+            f"the {name!r} weights are not in this checkout ({path}.msgpack): train them with "
+            "`python train.py --config configs/dense.py` and pass the model in "
+            "(policies.dense_policy(context, model=dense.load_model(workdir + '/model')[0]))"
+        )
+    return load_model(path)

@@ -145,3 +145,11 @@ def test_bad_architectures_and_names_are_refused():
         dense.init(jax.random.PRNGKey(0), features=(8, 0), kernels=(3, 3))
     with pytest.raises(ValueError, match="no shipped dense network"):
         dense.load_pretrained("gqcnn")
+
+
+def test_missing_shipped_weights_say_how_to_train_them(monkeypatch, tmp_path):
+    monkeypatch.setattr(model_files, "WEIGHTS_DIR", tmp_path)
+    with pytest.raises(model_files.CheckpointError, match="configs/dense.py"):
+        dense.load_pretrained("ggcnn")
+    with pytest.raises(model_files.CheckpointError, match="not in this checkout"):
+        policies.make("ggcnn", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
