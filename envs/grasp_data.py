@@ -65,7 +65,7 @@ class AttemptRecords:
     """Per attempt (leading axes: scene, attempt of the scene)."""
 
     crop: jax.Array  # (S, S) uint8 heights above the table, mm, grasp pixel at (S // 2, S // 2)
-    u: jax.Array  # grasp pixel (rounded to the crop's centre pixel), float
+    u: jax.Array  # grasp centre, pixels (the crop is centred on its nearest pixel)
     v: jax.Array
     angle: jax.Array  # radians, planner convention
     width: jax.Array  # metres commanded
