@@ -226,8 +226,11 @@ def plan_dense(model: DenseModel, depth, segmentation, config, min_height_m: flo
 
     Returns a :class:`idt_jax.planner.Grasp` (branch 2, free_ratio 0; ``quality`` is the
     predicted success probability). ``valid`` is False, reason ``empty_mask``, when no
-    pixel is a candidate.
+    pixel is a candidate. Raises ValueError for the inputs the planner refuses (an image
+    of another size than the config's camera, integer or millimetre depth).
     """
+    # The planner's input checks: shapes, the config's camera, depth in metres.
+    planner._check_images(depth, segmentation, "segmentation", config)
     stride = input_stride(model, config.intrinsics.fx)
     depth = jnp.asarray(depth, jnp.float32)
     background = planner.estimate_background(depth, config)

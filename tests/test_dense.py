@@ -138,6 +138,19 @@ def test_model_files_round_trip_and_refuse_others(model, tmp_path):
         dense.load_model(tmp_path / "nothing")
 
 
+def test_inputs_the_planner_refuses_are_refused(model):
+    depth, seg = synthetic.draw_scene(np.random.default_rng(0))
+    config = planner.PlannerConfig()
+    with pytest.raises(ValueError, match="uint16"):
+        dense.plan_dense(model, (depth * 1000).astype(np.uint16), seg, config)
+    with pytest.raises(ValueError, match="millimetres"):
+        dense.plan_dense(model, depth * 1000, seg, config)
+    with pytest.raises(ValueError, match="differs from depth shape"):
+        dense.plan_dense(model, depth, seg[:-2], config)
+    with pytest.raises(ValueError, match="for_camera"):
+        dense.plan_dense(model, depth[::2, ::2], seg[::2, ::2], config)
+
+
 def test_bad_architectures_and_names_are_refused():
     with pytest.raises(ValueError, match="one length"):
         dense.init(jax.random.PRNGKey(0), features=(8, 8), kernels=(3,))
