@@ -631,6 +631,17 @@ def _finite(d: mjx.Data):
     return jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
 
 
+def resolve_batched_overrides(overrides: dict, worlds_per_vmap: int) -> dict:
+    """``overrides`` with ``physics_impl`` resolved ("auto" -> "jax" or "warp") and, under
+    Warp, ``warp_worlds`` set to the worlds one vmapped call holds (Warp sizes its shared
+    contact pool for them) unless given: what a batched runner builds its env from."""
+    out = dict(overrides)
+    out["physics_impl"] = resolve_physics_impl(out.get("physics_impl", default_config().physics_impl))
+    if out["physics_impl"] == "warp" and not out.get("warp_worlds"):
+        out["warp_worlds"] = int(worlds_per_vmap)
+    return out
+
+
 def make(**overrides) -> ClutterEnv:
     """A :class:`ClutterEnv` from :func:`default_config` updated with ``overrides`` (nested
     groups such as ``physics={"impratio": 5}`` update only the fields they name). The config

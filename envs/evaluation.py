@@ -94,10 +94,8 @@ def make_env(config, setting=None) -> clutter.ClutterEnv:
     overrides = dict(config.env.to_dict()) if hasattr(config.env, "to_dict") else dict(config.env)
     overrides = _merged(overrides, dict(setting or {}))
     overrides["object_set"] = _union_object_set(config.experiments)
-    overrides["physics_impl"] = clutter.resolve_physics_impl(overrides.get("physics_impl", clutter.default_config().physics_impl))
-    if overrides["physics_impl"] == "warp" and not overrides.get("warp_worlds"):
-        # Warp's contact pool is sized for the worlds one vmap holds (see make_runner).
-        overrides["warp_worlds"] = int(config.vmap_worlds) or int(config.worlds_per_device)
+    # Warp's contact pool is sized for the worlds one vmap holds (see make_runner).
+    overrides = clutter.resolve_batched_overrides(overrides, int(config.vmap_worlds) or int(config.worlds_per_device))
     return clutter.make(**overrides)
 
 

@@ -103,11 +103,7 @@ def check_config(c) -> None:
 
 def make_env(c) -> clutter.ClutterEnv:
     overrides = c.env.to_dict() if hasattr(c.env, "to_dict") else dict(c.env)
-    overrides["physics_impl"] = clutter.resolve_physics_impl(overrides.get("physics_impl", clutter.default_config().physics_impl))
-    if overrides["physics_impl"] == "warp" and not overrides.get("warp_worlds"):
-        # Warp's contact pool is sized for the worlds one vmap holds.
-        overrides["warp_worlds"] = int(c.vmap_worlds) or int(c.worlds_per_call)
-    return clutter.make(**overrides)
+    return clutter.make(**clutter.resolve_batched_overrides(overrides, int(c.vmap_worlds) or int(c.worlds_per_call)))
 
 
 def _random_grasp(key, depth, seg, slot, background, pc: planner.PlannerConfig, width_range):
