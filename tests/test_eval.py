@@ -76,6 +76,18 @@ def check_rate(e):
         assert e["success_rate"] == pytest.approx(e["successes"] / e["trials"])
 
 
+def assert_same_scenes(rows, reference):
+    """The rows attempt the reference's scenes, each slot at most once, and a slot that both
+    attempt holds the same object (the same scene was drawn)."""
+    objects = {(r["scene"], r["slot"]): r["object"] for r in reference}
+    assert {r["scene"] for r in rows} == {r["scene"] for r in reference}
+    for scene in {r["scene"] for r in rows}:
+        slots = [r["slot"] for r in rows if r["scene"] == scene]
+        assert len(slots) == len(set(slots)), (scene, slots)
+    for r in rows:
+        assert objects.get((r["scene"], r["slot"]), r["object"]) == r["object"], r
+
+
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory, four_device_run):
     workdir = tmp_path_factory.mktemp("paper")
@@ -185,10 +197,12 @@ def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_r
     again = [r for r in rows if r["setting"] == 0]
     assert again and again == [r for r in read_trials(c.workdir) if r["scene"] == 0]
     no_stop = [r for r in rows if r["setting"] == 1]
-    # The same scene and attempt order; a later target may be gone (an arm that does not
-    # stop can push it off the table), so the counted attempts are a subset.
+    # The same scene and first target; the later attempts follow the first one's physics
+    # (either arm can shove a target off the table, which then is not attempted), so they
+    # are checked as the same scene's objects only.
     order = lambda rows: [(r["scene"], r["attempt"], r["slot"], r["object"]) for r in rows]
-    assert order(no_stop)[0] == order(again)[0] and set(order(no_stop)) <= set(order(again))
+    assert order(no_stop)[0] == order(again)[0]
+    assert_same_scenes(no_stop, again)
     assert all(r["reason"] != "blocked" for r in no_stop)
     md = open(os.path.join(tmp_path, "summary.md")).read()
     assert "## Sweep" in md and "schedule.stop=none" in md
@@ -208,17 +222,19 @@ def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     rows = read_trials(workdir)
     four = [r for r in rows if r["method"] == "pca"]
     maf = [r for r in rows if r["method"] == "maf"]
-    # The same scenes, objects and attempt order.
+    # The same scenes and first targets, for both methods.
     order = lambda rows: [(r["scene"], r["attempt"], r["slot"], r["object"]) for r in rows]
-    assert order(four) == order(one)
     first = lambda rows: [o for o in order(rows) if o[1] == 0]
-    assert first(maf) == first(one)  # the same scene and first target for the other method
+    assert first(four) == first(one) and first(maf) == first(one)
     # Every scene's first attempt sees the same settled scene up to float rounding (XLA
     # compiles the 4-device program differently), so plans the same grasp and ends the same
     # way. Later attempts follow physics that contacts make chaotic: the rounding can change
-    # them (in these 3-object scenes, whose first attempts were blocked descents that shoved
-    # the pack, all 3 later attempts ended differently), so they are compared only in
-    # order, above.
+    # their outcomes and even which targets are left (a shoved object may leave the table:
+    # on one CPU model all 3 later attempts of these 3-object scenes ended differently, on
+    # another one target was not attempted at all), so they are checked as the same
+    # scenes' objects only.
+    assert_same_scenes(four, one)
+    assert_same_scenes(maf, one)
     for a, b in zip(four, one):
         if a["attempt"] == 0:
             assert abs(a["grasp"]["u"] - b["grasp"]["u"]) < 0.5 and abs(a["grasp"]["v"] - b["grasp"]["v"]) < 0.5, (a, b)
