@@ -235,11 +235,11 @@ def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     # scenes' objects only.
     assert_same_scenes(four, one)
     assert_same_scenes(maf, one)
-    for a, b in zip(four, one):
-        if a["attempt"] == 0:
-            assert abs(a["grasp"]["u"] - b["grasp"]["u"]) < 0.5 and abs(a["grasp"]["v"] - b["grasp"]["v"]) < 0.5, (a, b)
-            assert abs(a["grasp"]["width"] - b["grasp"]["width"]) < 0.002, (a, b)
-            assert (a["success"], a["reason"]) == (b["success"], b["reason"]), (a, b)
+    firsts = lambda rows: sorted((r for r in rows if r["attempt"] == 0), key=lambda r: r["scene"])
+    for a, b in zip(firsts(four), firsts(one), strict=True):
+        assert abs(a["grasp"]["u"] - b["grasp"]["u"]) < 0.5 and abs(a["grasp"]["v"] - b["grasp"]["v"]) < 0.5, (a, b)
+        assert abs(a["grasp"]["width"] - b["grasp"]["width"]) < 0.002, (a, b)
+        assert (a["success"], a["reason"]) == (b["success"], b["reason"]), (a, b)
 
 
 def test_wilson_interval_reference():
