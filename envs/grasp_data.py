@@ -147,13 +147,16 @@ def no_replay(n_scenes: int, attempts_per_scene: int) -> Replay:
     return Replay(grasp=grasp, target=zi, enabled=jnp.zeros(n_scenes, bool))
 
 
-def make_generator(env: clutter.ClutterEnv, c):
+def make_generator(env: clutter.ClutterEnv, c, with_images: bool = False):
     """-> jitted ``generate(keys (B, 2), replay=None) -> AttemptRecords`` (B, K).
 
     Each scene is reset and settled, observed, and ``attempts_per_scene`` grasps are drawn
     (``mix``) and executed from its settled state, all in one compiled program. ``replay``
     (:class:`Replay`, data) executes given grasps instead, in the same program: how the
-    labels are checked against attempts executed alone, without a second compilation."""
+    labels are checked against attempts executed alone, without a second compilation.
+    ``with_images``: ``generate`` returns ``(records, (depth (B, H, W) m, seg (B, H, W)))``,
+    the images each scene's grasps were planned and cropped on (for checking the records;
+    a dataset run leaves them out: at GPU batch sizes they would outweigh the records)."""
     check_config(c)
     pc = env.planner_config()
     n = int(env.config.num_objects)
@@ -203,7 +206,8 @@ def make_generator(env: clutter.ClutterEnv, c):
                 blocked_by=info.blocked_by, pads_free=info.pads_free, target=target.astype(jnp.int32),
             )
 
-        return jax.lax.map(attempt, (jax.random.split(k_attempts_key, k_attempts), replay.grasp, replay.target))
+        records = jax.lax.map(attempt, (jax.random.split(k_attempts_key, k_attempts), replay.grasp, replay.target))
+        return (records, (depth, seg)) if with_images else records
 
     batch = int(c.vmap_worlds)
 

@@ -25,9 +25,10 @@ def generated():
     c = dense_config.get_config("fast").data
     c.scenes, c.attempts_per_scene, c.worlds_per_call = 1, K, 1
     env = grasp_data.make_env(c)
-    generate = grasp_data.make_generator(env, c)
+    generate = grasp_data.make_generator(env, c, with_images=True)
     keys = grasp_data.scene_keys(c.seed, 0, 1)
-    return c, env, generate, keys, generate(keys)
+    records, images = generate(keys)
+    return c, env, generate, keys, records, images
 
 
 @pytest.mark.slow
@@ -35,9 +36,11 @@ def test_labels_agree_with_single_executed_attempts(generated):
     """Each recorded grasp, executed again alone from the scene's settled state (the same
     grasp in every attempt slot, through the same compiled program), ends as the record
     says: attempts do not leak into each other and each label belongs to its own grasp."""
-    _, _, generate, keys, records = generated
+    _, _, generate, keys, records, images = generated
     for k in range(K):
-        again = generate(keys, grasp_data.replay_of(records, k))
+        again, images_again = generate(keys, grasp_data.replay_of(records, k))
+        for a, b in zip(images, images_again):  # the same settled scene
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         for field in ("success", "reason", "target_object", "pads_free", "blocked_by", "u", "v", "angle", "crop"):
             want = np.asarray(getattr(records, field))[0, k]
             got = np.asarray(getattr(again, field))[0]
@@ -46,16 +49,15 @@ def test_labels_agree_with_single_executed_attempts(generated):
 
 @pytest.mark.slow
 def test_records_hold_the_crop_and_the_target_under_the_grasp(generated):
-    c, env, generate, keys, records = generated
-    state = jax.jit(env.reset)(jax.random.split(jnp.asarray(keys[0]))[0])  # the generator's reset key
-    depth, seg = (np.asarray(a) for a in jax.jit(env.observe)(state))
+    c, env, generate, keys, records, images = generated
+    depth, seg = (np.asarray(a)[0] for a in images)
     background = float(planner.estimate_background(jnp.asarray(depth), env.planner_config()))
     heights_mm = np.where(depth > 0, np.clip(np.round((background - depth) * 1000), 0, 255), 0)
     s = dense.CROP_PX
     padded = np.pad(heights_mm, s // 2)
     for k in range(K):
         u, v = int(round(float(records.u[0, k]))), int(round(float(records.v[0, k])))
-        crop = np.asarray(records.crop[0, k]).astype(int)  # a reset compiled apart may round a height 1 mm off
+        crop = np.asarray(records.crop[0, k]).astype(int)  # float32 heights: a .5 mm may round the other way
         assert np.abs(crop - padded[v : v + s, u : u + s]).max() <= 1 and np.mean(crop == padded[v : v + s, u : u + s]) > 0.99
         assert int(records.target[0, k]) == seg[v, u]
         assert seg[v, u] > 0 or not bool(records.success[0, k])  # nothing under the grasp: no success
@@ -68,7 +70,7 @@ def test_records_hold_the_crop_and_the_target_under_the_grasp(generated):
 
 @pytest.mark.slow
 def test_the_network_trains_on_the_records_and_train_py_retrains_from_a_file(generated, tmp_path):
-    c, env, generate, keys, records = generated
+    c, env, generate, keys, records, _ = generated
     records = jax.tree.map(np.asarray, records)
     arrays = {f: getattr(records, f).reshape((-1,) + getattr(records, f).shape[2:]) for f in grasp_data.AttemptRecords.__dataclass_fields__}
     arrays["scene"] = np.array([0, 0, 1])  # hold out the last attempt as if it were another scene
