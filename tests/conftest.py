@@ -1,16 +1,43 @@
 """Shared test setup.
 
 * The ``slow`` marker: tests that compile MJX physics (minutes of XLA compilation on a
-  CPU), run a training or a CLI process, or compile many planner configurations.
-  ``python -m pytest -m "not slow"`` is the quick tier (no MJX physics).
+  CPU), run a training or a CLI process, or compile the planner or a network for several
+  methods or shapes (5-40 s each on a CPU). ``python -m pytest -m "not slow"`` is the
+  quick tier (no MJX physics; each planner method compiled about once).
 * Workers: pytest-xdist distributes by ``xdist_group``; every test without a group gets
   its module's name, so a module's fixtures (compiled once) stay on one worker, and modules
   that share a session fixture can name one group and one worker.
+* One compilation per program per run: the run keeps a persistent compilation cache in a
+  fresh temporary folder (deleted at the end), shared by both workers, so a program that
+  several modules compile (the planner at the default camera, for each method) is compiled
+  once and loaded elsewhere. A fresh folder each run: the suite always compiles everything
+  once, and never trusts an entry from another version of the code.
 """
+
+import os
+import shutil
+import tempfile
 
 import pytest
 
 import envs  # noqa: F401  (first: it picks MuJoCo's headless GL back end before any test imports mujoco)
+from idt_jax import compile_cache
+
+_CACHE_VARIABLE = "IDT_JAX_TEST_COMPILATION_CACHE"
+
+
+def pytest_configure(config):
+    # The controller (or a run without workers) makes the folder; xdist's workers, started
+    # after this, inherit the variable and so share it.
+    if _CACHE_VARIABLE not in os.environ:
+        os.environ[_CACHE_VARIABLE] = tempfile.mkdtemp(prefix="idt-jax-test-xla-")
+        config._idt_jax_cache_owner = True
+    compile_cache.enable(os.environ[_CACHE_VARIABLE], min_compile_time_s=0.5)
+
+
+def pytest_unconfigure(config):
+    if getattr(config, "_idt_jax_cache_owner", False):
+        shutil.rmtree(os.environ.pop(_CACHE_VARIABLE), ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):

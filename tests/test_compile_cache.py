@@ -5,10 +5,14 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PROGRAM = """
 import sys
+
+import pytest
 sys.path.insert(0, {root!r})
 import jax, jax.numpy as jnp
 from idt_jax import compile_cache
@@ -30,6 +34,7 @@ def run(path):
     return lines["path"], int(hits), int(misses)
 
 
+@pytest.mark.slow
 def test_second_process_loads_the_compiled_program(tmp_path):
     cache = str(tmp_path / "cache")
     path, hits, misses = run(cache)

@@ -125,6 +125,7 @@ def test_ggcnn_is_a_registered_policy(model):
     assert bool(g.valid) and seg[int(g.v), int(g.u)] > 0
 
 
+@pytest.mark.slow
 def test_model_files_round_trip_and_refuse_others(model, tmp_path):
     dense.save_model(tmp_path / "m", model, {"note": "test"})
     back, meta = dense.load_model(tmp_path / "m")

@@ -250,6 +250,7 @@ def test_wilson_interval_reference():
     assert report.wilson_interval(0, 0) == (0.0, 1.0)
 
 
+@pytest.mark.slow
 def test_bad_eval_configs(tmp_path):
     c = tiny_config(tmp_path)
     c.methods = ("no_such_policy",)

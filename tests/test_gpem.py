@@ -70,11 +70,13 @@ def test_unknown_shipped_model_is_named():
         gpem.load_pretrained("iaf9")
 
 
+@pytest.mark.slow
 def test_exhaustive_accuracy_rejects_other_layout():
     with pytest.raises(ValueError, match="layout"):
         gpem.exhaustive_accuracy(gpem.load_pretrained(MAF9), IAF17)
 
 
+@pytest.mark.slow
 def test_model_file_round_trip_and_errors(tmp_path):
     model = gpem.init(jax.random.PRNGKey(0), MAF9, "bins", (4, 8), 3, (16,), 5)
     gpem.save_model(tmp_path / "m", model, {"note": "test"})

@@ -70,6 +70,7 @@ OFF_AXIS = [(0.15, 0.0), (0.0, -0.13), (-0.12, 0.10)]  # camera-frame metres
 
 @pytest.mark.parametrize("method", planner.METHODS)
 @pytest.mark.parametrize("x0, y0", OFF_AXIS)
+@pytest.mark.slow
 def test_tall_cylinder_off_axis_gets_its_axis_and_free_pads(method, x0, y0):
     radius, height = 0.033, 0.10  # a soup can
     depth, mask = cylinder_depth(x0, y0, radius, height)

@@ -166,6 +166,7 @@ def hemmed_in(k, rot_deg, cu=320.0, cv=240.0, width=34, length=56):
 
 
 @pytest.mark.parametrize("rot", [0.0, 25.0, -60.0])
+@pytest.mark.slow
 def test_single_free_direction_is_chosen_and_rotates_with_the_scene(rot):
     angles_deg = datagen.pair_angles_deg(IAF17)
     for k in range(8):
@@ -179,6 +180,7 @@ def test_single_free_direction_is_chosen_and_rotates_with_the_scene(rot):
         assert -90 - 1e-4 <= got < 90  # float32 -pi/2 is -90.0000025 deg
 
 
+@pytest.mark.slow
 def test_isolated_elongated_object_closes_across_minor_axis():
     for rot in (0.0, 40.0, 110.0):
         mask = rectangle(330, 250, 36, 120, rot)
@@ -245,6 +247,7 @@ def test_grasp_quality_edge_discount():
     assert int(np.argmax(gq)) == 0
 
 
+@pytest.mark.slow
 def test_maf_baseline_grasps_the_box_centre():
     mask = banana(320, 300, 110, 28, 100, 90.0)
     g = planner.plan_grasp(scene(mask), mask, method="maf")
@@ -280,6 +283,7 @@ def test_wide_along_model_angle_falls_back_to_a_free_direction():
 # Scenes, batching, camera
 
 
+@pytest.mark.slow
 def test_plan_scene_matches_single_object_planning():
     masks = [rectangle(150, 140, 30, 90, 20), disc(460, 150, 28), c_shape(320, 340, 130, 22, 0)]
     depth, seg = segmented_scene(masks)
@@ -315,6 +319,7 @@ def test_downsampled_planning_agrees_with_full_resolution():
     with pytest.raises(ValueError, match="downsample"):
         planner.plan_scene(depth, seg, downsample=7)
 
+@pytest.mark.slow
 def test_vmap_over_scenes():
     masks = np.stack([rectangle(300, 240, 30, 90, r) for r in (0, 30, 60)])
     depths = np.stack([scene(m) for m in masks])
@@ -384,6 +389,7 @@ def test_label_statistics_match_numpy(impl):
         assert float(stats.depth_sum[k]) == pytest.approx(float(depth[mine & ok].sum()), rel=1e-5)
 
 
+@pytest.mark.slow
 def test_object_larger_than_the_widest_window_is_reported():
     mask = rectangle(320, 240, 30, 100, 0)
     one_stride = PlannerConfig(window_px=64, max_stride=1)
@@ -405,6 +411,7 @@ def assert_finite(g):
 
 
 @pytest.mark.parametrize("method", planner.METHODS)
+@pytest.mark.slow
 def test_bad_masks_give_invalid_with_reason(method):
     depth = np.full((H, W), TABLE, np.float32)
     cases = {
@@ -423,6 +430,7 @@ def test_bad_masks_give_invalid_with_reason(method):
         assert_finite(g)
 
 
+@pytest.mark.slow
 def test_holes_inside_the_object_and_around_it():
     mask = rectangle(320, 240, 36, 110, 0)
     depth = scene(mask)
@@ -554,6 +562,7 @@ def test_pads_clear_the_object_when_the_grasp_point_is_off_the_chord_middle(meth
     assert float(g.width) <= CFG.gripper_stroke_m + 1e-6
 
 
+@pytest.mark.slow
 def test_best_of_reports_the_present_objects_reason():
     from idt_jax import policies
 
@@ -609,6 +618,7 @@ def test_idt_plus_tile_is_measured_from_the_finger_tips():
     assert tip == pytest.approx(top + 0.04, abs=1e-6)  # 60% of 100 mm, capped at 40 mm
 
 
+@pytest.mark.slow
 def test_idt_plus_is_a_policy_that_plans_on_the_synthetic_scene():
     from idt_jax import policies
     from idt_jax.synthetic import draw_scene

@@ -82,6 +82,7 @@ def image_directions(n=48):
 
 
 @pytest.mark.parametrize("tile, chunks", [(8, 1), (4, 4)])
+@pytest.mark.slow
 def test_culled_matches_the_dense_caster(world, tile, chunks):
     """With enough candidates per tile the culled caster is the dense one, pixel for pixel
     (in one pass, and in passes over the tiles)."""
@@ -100,6 +101,7 @@ def test_culled_matches_the_dense_caster(world, tile, chunks):
     np.testing.assert_allclose(np.asarray(dist), np.asarray(dense_d), atol=5e-5)
 
 
+@pytest.mark.slow
 def test_culled_overflow_gives_holes_not_wrong_pixels(world):
     """One candidate per type and 8-pixel tiles: the tiles that meet more geoms of a type
     come back as holes (-1), counted; every other pixel is the dense caster's."""

@@ -29,6 +29,7 @@ def scene(mask, table=TABLE, top=TOP):
 # Depth units
 
 
+@pytest.mark.slow
 def test_raw_millimetre_depth_is_refused_naming_the_scale():
     mask = box_mask()
     raw = np.round(scene(mask) * 1000).astype(np.uint16)  # a RealSense's z16 stream
@@ -46,6 +47,7 @@ def test_raw_millimetre_depth_is_refused_naming_the_scale():
 # Camera consistency
 
 
+@pytest.mark.slow
 def test_an_image_of_another_size_than_the_config_is_refused():
     depth = np.full((720, 1280), TABLE, np.float32)
     mask = np.zeros((720, 1280), bool)
@@ -90,6 +92,7 @@ def test_no_object_sample_on_the_closing_line_is_zero_width():
     check_invalid(planner.plan_grasp(scene(mask), mask, method="pca"), "zero_width")
 
 
+@pytest.mark.slow
 def test_no_table_returns_around_the_object_is_no_background():
     mask = box_mask()
     depth = np.zeros((H, W), np.float32)  # a black table the camera returns nothing for
@@ -98,6 +101,7 @@ def test_no_table_returns_around_the_object_is_no_background():
         check_invalid(planner.plan_grasp(depth, mask, method=method), "no_background")
 
 
+@pytest.mark.slow
 def test_tips_that_cannot_go_below_the_top_are_depth_above_top():
     mask = box_mask()
     depth = scene(mask, top=TABLE - 0.003)  # a 3 mm thin card: tips 5 mm above the table
@@ -126,6 +130,7 @@ def test_window_samples_without_the_objects_depth_are_no_depth_in_window():
 # Weights
 
 
+@pytest.mark.slow
 def test_non_finite_or_altered_weights_are_refused_at_load(tmp_path):
     import jax
     import jax.numpy as jnp

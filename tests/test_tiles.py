@@ -89,6 +89,7 @@ def test_area_means_match_pixel_loop_reference(layout):
     [(None, (0.0, 0.0), 1), (0.0, (0.0, 0.0), 1), (math.pi / 2, (0.0, 0.0), 1), (-2.0, (-7.0, 5.0), 2), (None, (3.0, -4.0), 4)],
     ids=["random", "axis_aligned", "quarter_turn", "strided_2", "strided_4"],
 )
+@pytest.mark.slow
 def test_shared_frame_means_match_pixel_loop_reference(layout, rotation, top_left, stride):
     """Many areas in one frame (the planner's whole box + subareas), one pass, same means;
     also on strided, offset pixel grids (the planner's windows) and at the rotations where

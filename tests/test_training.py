@@ -63,12 +63,14 @@ def test_resume_ends_with_the_same_parameters(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_nan_loss_stops_training(tmp_path):
     c = tiny_config(tmp_path, optimizer="sgd", learning_rate=1e12, lr_schedule="constant")
     with pytest.raises(FloatingPointError, match="loss became"):
         training.train(c, log=lambda *a: None)
 
 
+@pytest.mark.slow
 def test_corrupt_training_checkpoint(tmp_path):
     c = tiny_config(tmp_path, epochs=1)
     training.train(c, log=lambda *a: None)
@@ -124,6 +126,7 @@ def run_cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_cli_unknown_key_and_bad_value():
     r = run_cli("--config.bogus_field=1")
     assert r.returncode != 0 and "bogus_field" in r.stderr
@@ -167,6 +170,7 @@ def test_resume_refuses_a_config_that_changes_the_result(tmp_path):
     assert training.train(longer, log=lambda *a: None)["samples"] == 4 * 6 * 16
 
 
+@pytest.mark.slow
 def test_training_reports_where_its_time_went(tmp_path):
     """The wall time split: the first chunk (compiles), the other chunks, the per-epoch
     evaluation, the checkpoints; in the summary and in model.json."""

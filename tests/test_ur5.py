@@ -42,6 +42,7 @@ def _random_topdown_targets(n, seed):
     ).astype(np.float32)
 
 
+@pytest.mark.slow
 def test_analytic_ik_all_branches_reproduce_the_pose():
     rng = np.random.default_rng(1)
     n_checked = 0
