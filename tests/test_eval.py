@@ -223,9 +223,9 @@ def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     four = [r for r in rows if r["method"] == "pca"]
     maf = [r for r in rows if r["method"] == "maf"]
     # The same scenes and first targets, for both methods.
-    order = lambda rows: [(r["scene"], r["attempt"], r["slot"], r["object"]) for r in rows]
-    first = lambda rows: [o for o in order(rows) if o[1] == 0]
-    assert first(four) == first(one) and first(maf) == first(one)
+    firsts = lambda rows: sorted((r for r in rows if r["attempt"] == 0), key=lambda r: r["scene"])
+    target = lambda rows: [(r["scene"], r["slot"], r["object"]) for r in firsts(rows)]
+    assert target(four) == target(one) == target(maf)
     # Every scene's first attempt sees the same settled scene up to float rounding (XLA
     # compiles the 4-device program differently), so plans the same grasp and ends the same
     # way. Later attempts follow physics that contacts make chaotic: the rounding can change
@@ -235,7 +235,6 @@ def test_four_devices_give_the_same_trials(paper_run, four_device_run):
     # scenes' objects only.
     assert_same_scenes(four, one)
     assert_same_scenes(maf, one)
-    firsts = lambda rows: sorted((r for r in rows if r["attempt"] == 0), key=lambda r: r["scene"])
     for a, b in zip(firsts(four), firsts(one), strict=True):
         assert abs(a["grasp"]["u"] - b["grasp"]["u"]) < 0.5 and abs(a["grasp"]["v"] - b["grasp"]["v"]) < 0.5, (a, b)
         assert abs(a["grasp"]["width"] - b["grasp"]["width"]) < 0.002, (a, b)
