@@ -210,8 +210,9 @@ def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_r
 
 @pytest.mark.slow
 def test_four_devices_give_the_same_trials(paper_run, four_device_run):
-    """4 devices, one call holding the pca and maf cells' scenes: the pca rows are the
-    1-device run's; the maf rows attempt the same scenes' objects in the same order."""
+    """4 devices, one call holding the pca and maf cells' scenes: each scene's first pca
+    attempt is the 1-device run's; both methods attempt the same scenes' objects, first
+    targets alike."""
     c, _ = paper_run
     proc, workdir = four_device_run
     out, _ = proc.communicate(timeout=900)
