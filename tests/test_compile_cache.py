@@ -11,8 +11,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PROGRAM = """
 import sys
-
-import pytest
 sys.path.insert(0, {root!r})
 import jax, jax.numpy as jnp
 from idt_jax import compile_cache

@@ -319,6 +319,7 @@ def test_downsampled_planning_agrees_with_full_resolution():
     with pytest.raises(ValueError, match="downsample"):
         planner.plan_scene(depth, seg, downsample=7)
 
+
 @pytest.mark.slow
 def test_vmap_over_scenes():
     masks = np.stack([rectangle(300, 240, 30, 90, r) for r in (0, 30, 60)])
