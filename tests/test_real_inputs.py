@@ -109,6 +109,7 @@ def test_tips_that_cannot_go_below_the_top_are_depth_above_top():
         check_invalid(planner.plan_grasp(depth, mask, method=method), "depth_above_top")
 
 
+@pytest.mark.slow
 def test_window_samples_without_the_objects_depth_are_no_depth_in_window():
     # A long bar (planned on every 2nd pixel) whose valid readings all lie on one parity
     # class of pixels: three of the four classes are invisible to the sample grid.
