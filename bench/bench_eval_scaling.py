@@ -24,6 +24,9 @@ import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from envs import report  # noqa: E402
 
 
 def run_eval(config, devices, scenes, platform, workdir, extra):
@@ -51,20 +54,9 @@ def timings(summary):
 
 def compare(rows, reference):
     """-> (every scene's first attempt identical, fraction of later attempts that differ)."""
-    key = lambda r: (r["experiment"], r["method"], r["scene"], r["attempt"])
-    ref = {key(r): r for r in reference}
-    firsts, later, differ = True, 0, 0
-    for r in rows:
-        b = ref.get(key(r))
-        if b is None:
-            continue
-        same = (r["object"], r["slot"], r["reason"]) == (b["object"], b["slot"], b["reason"])
-        if r["attempt"] == 0:
-            firsts &= same
-        else:
-            later += 1
-            differ += not same
-    return firsts, differ / max(later, 1)
+    a = report.trial_agreement(rows, reference, fields=("object", "slot", "reason"))
+    later = a["pairs"] - a["first_pairs"]
+    return a["first_agree"] == a["first_pairs"], (later - (a["agree"] - a["first_agree"])) / max(later, 1)
 
 
 def main():

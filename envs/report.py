@@ -192,6 +192,46 @@ def _clearing(all_scenes: dict, good) -> dict:
     return out
 
 
+AGREEMENT_FIELDS = ("object", "slot", "reason", "blocked_by", "pads_free")
+
+
+def trial_agreement(rows: list[dict], reference: list[dict], fields=AGREEMENT_FIELDS) -> dict:
+    """How two runs of the same scenes agree attempt by attempt (a CPU run against a GPU run,
+    MJX-JAX against MJX-Warp, one device against four). Attempts are paired by (setting,
+    experiment, method, scene, attempt) within the scenes both runs hold; a pair agrees
+    when every one of ``fields`` is equal. Contact physics is chaotic, so once a scene's
+    attempts part (an object pushed 1 mm further), its later attempts need not agree: the
+    first attempts say whether the two runs simulate the same worlds.
+
+    -> dict: ``pairs`` / ``agree`` (all attempts), ``first_pairs`` / ``first_agree``
+    (attempt 0), ``unpaired`` (attempts of a shared scene only one run made: an object
+    knocked off the table in one of them) and ``diverged``: ``(setting, experiment, method,
+    scene, first attempt that differs)`` sorted."""
+    scene_of = lambda r: (r.get("setting", 0), r["experiment"], r["method"], r["scene"])
+    mine = {scene_of(r) + (r["attempt"],): r for r in rows}
+    theirs = {scene_of(r) + (r["attempt"],): r for r in reference}
+    shared = {k[:4] for k in mine} & {k[:4] for k in theirs}
+    out = dict(pairs=0, agree=0, first_pairs=0, first_agree=0, unpaired=0)
+    first_difference = {}
+    for k in sorted(set(mine) | set(theirs)):
+        if k[:4] not in shared:
+            continue
+        if k not in mine or k not in theirs:
+            out["unpaired"] += 1
+            first_difference.setdefault(k[:4], k[4])
+            continue
+        same = all(mine[k].get(f) == theirs[k].get(f) for f in fields)
+        out["pairs"] += 1
+        out["agree"] += same
+        if k[4] == 0:
+            out["first_pairs"] += 1
+            out["first_agree"] += same
+        if not same:
+            first_difference.setdefault(k[:4], k[4])
+    out["diverged"] = sorted(scene + (attempt,) for scene, attempt in first_difference.items())
+    return out
+
+
 def paired_differences(by_method: dict) -> dict:
     """``{"a-b": {"difference", "ci95", "scenes"}}`` for the first method ``a`` against each
     other method ``b``: success rate of a minus that of b over the scenes both attempted

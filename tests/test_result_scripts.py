@@ -80,3 +80,21 @@ def test_plot_sweep_orders_settings_by_the_swept_value(tmp_path):
     assert lines[0] == "| gap_m | exp1 idt | exp1 pca |" and lines[2].startswith("| 2-8 | 50.0")
     plot.plot(pts, "gap, mm", str(tmp_path / "d.png"))
     assert os.path.getsize(tmp_path / "d.png") > 1000
+
+
+def test_match_trials_pairs_attempts_within_the_scenes_both_runs_hold():
+    def attempt(scene, t, reason="ok", obj="apple"):
+        r = row(0, "idt", scene, reason == "ok", obj=obj)
+        return dict(r, attempt=t, slot=t + 1, reason=reason)
+
+    reference = [attempt(0, 0), attempt(0, 1), attempt(1, 0), attempt(1, 1), attempt(1, 2), attempt(7, 0)]
+    # Scene 0 the same; scene 1 parts at attempt 1 (another reason) and misses attempt 2
+    # (knocked off the table); scene 7 was not run: not counted against the run.
+    rows = [attempt(0, 0), attempt(0, 1), attempt(1, 0), attempt(1, 1, reason="slipped")]
+    a = script("match_trials").report.trial_agreement(rows, reference)
+    assert (a["pairs"], a["agree"], a["first_pairs"], a["first_agree"], a["unpaired"]) == (4, 3, 2, 2, 1)
+    assert a["diverged"] == [(0, "exp2", "idt", 1, 1)]
+    # Another object in a first attempt is a difference too; the table names the scene.
+    rows[0] = attempt(0, 0, obj="plum")
+    table = script("match_trials").agreement_table(rows, reference)
+    assert "| exp2 | idt | 4 | 2 (50.0%) | 1 of 2 | 1 | 0: 0, 1: 1 |" in table, table
