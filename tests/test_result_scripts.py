@@ -1,6 +1,6 @@
-"""scripts/compare_runs.py and scripts/analyze_trials.py on hand-made trial rows: a sweep's
-settings come out as separate runs, the obstacle table counts what a hand count gives.
-No JAX, no MJX: fast."""
+"""The result scripts (compare_runs, analyze_trials, plot_sweep, match_trials) on hand-made
+trial rows: a sweep's settings come out as separate runs, the obstacle table counts what a
+hand count gives, two runs' attempts pair within their shared scenes. No JAX, no MJX: fast."""
 
 import importlib.util
 import json
