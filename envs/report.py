@@ -12,7 +12,10 @@ suggest.
 
 from __future__ import annotations
 
+import gzip
+import json
 import math
+import os
 from collections import Counter, OrderedDict
 
 import numpy as np
@@ -190,6 +193,17 @@ def _clearing(all_scenes: dict, good) -> dict:
     out["attempts_per_cleared"] = float(attempts.sum() / removed.sum()) if cleared else None
     out["attempts_per_cleared_ci95"] = scene_bootstrap_interval((attempts, removed)) if cleared else None
     return out
+
+
+def read_trials(workdir: str) -> list[dict] | None:
+    """An evaluation workdir's trial rows: ``trials.jsonl``, or ``trials.jsonl.gz`` (as
+    ``bench/results`` keeps them); None where the run kept neither."""
+    for name, opener in (("trials.jsonl", open), ("trials.jsonl.gz", gzip.open)):
+        path = os.path.join(workdir, name)
+        if os.path.exists(path):
+            with opener(path, "rt") as f:
+                return [json.loads(line) for line in f]
+    return None
 
 
 AGREEMENT_FIELDS = ("object", "slot", "reason", "blocked_by", "pads_free")

@@ -10,7 +10,6 @@ Prints one Markdown table per experiment: success % per object and method
 """
 
 import argparse
-import gzip
 import json
 import os
 import sys
@@ -29,15 +28,12 @@ def load(arg):
     with open(os.path.join(path, "summary.json")) as f:
         summary = json.load(f)
     protocol = summary.get("protocol", "paper")
-    for name, opener in (("trials.jsonl", open), ("trials.jsonl.gz", gzip.open)):
-        trials = os.path.join(path, name)
-        if os.path.exists(trials):
-            with opener(trials, "rt") as f:
-                rows = [json.loads(line) for line in f]
-            settings = sorted({r.get("setting", 0) for r in rows})
-            names = lambda i: label if len(settings) == 1 else f"{label}[{i}]"
-            return [(names(i), report.summarize([r for r in rows if r.get("setting", 0) == i], protocol, tuple(objects.OBJECTS)))
-                    for i in settings]
+    rows = report.read_trials(path)
+    if rows is not None:
+        settings = sorted({r.get("setting", 0) for r in rows})
+        names = lambda i: label if len(settings) == 1 else f"{label}[{i}]"
+        return [(names(i), report.summarize([r for r in rows if r.get("setting", 0) == i], protocol, tuple(objects.OBJECTS)))
+                for i in settings]
     if "settings" in summary:
         return [(f"{label}[{i}]", s) for i, s in enumerate(summary["settings"])]
     return [(label, summary)]

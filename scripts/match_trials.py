@@ -11,8 +11,6 @@ attempt where each diverging scene first differs.
 """
 
 import argparse
-import gzip
-import json
 import os
 import sys
 
@@ -22,12 +20,10 @@ from envs import report  # noqa: E402
 
 
 def read_trials(workdir):
-    for name, opener in (("trials.jsonl", open), ("trials.jsonl.gz", gzip.open)):
-        path = os.path.join(workdir, name)
-        if os.path.exists(path):
-            with opener(path, "rt") as f:
-                return [json.loads(line) for line in f]
-    raise SystemExit(f"{workdir} holds no trials.jsonl or trials.jsonl.gz")
+    rows = report.read_trials(workdir)
+    if rows is None:
+        raise SystemExit(f"{workdir} holds no trials.jsonl or trials.jsonl.gz")
+    return rows
 
 
 def agreement_table(rows, reference) -> str:
