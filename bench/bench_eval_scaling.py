@@ -42,9 +42,7 @@ def run_eval(config, devices, scenes, platform, workdir, extra):
         raise SystemExit(f"eval.py on {devices} device(s) failed:\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}")
     with open(os.path.join(workdir, "summary.json")) as f:
         summary = json.load(f)
-    with open(os.path.join(workdir, "trials.jsonl")) as f:
-        rows = [json.loads(line) for line in f]
-    return summary, rows
+    return summary, report.read_trials(workdir)
 
 
 def timings(summary):
@@ -55,8 +53,8 @@ def timings(summary):
 def compare(rows, reference):
     """-> (every scene's first attempt identical, fraction of later attempts that differ)."""
     a = report.trial_agreement(rows, reference, fields=("object", "slot", "reason"))
-    later = a["pairs"] - a["first_pairs"]
-    return a["first_agree"] == a["first_pairs"], (later - (a["agree"] - a["first_agree"])) / max(later, 1)
+    later_pairs, later_agree = a["pairs"] - a["first_pairs"], a["agree"] - a["first_agree"]
+    return a["first_agree"] == a["first_pairs"], (later_pairs - later_agree) / max(later_pairs, 1)
 
 
 def main():
