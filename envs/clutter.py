@@ -383,7 +383,7 @@ class ClutterEnv:
 
     def _settle(self, model, d, seconds):
         n = max(1, int(round(seconds / float(self.model.opt.timestep))))
-        return jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(model, dd), d)
+        return jax.lax.fori_loop(0, n, lambda _, dd: scene.step(model, dd), d)
 
     @full_precision
     def reset(self, key, object_mask=None, gap_m=None) -> State:

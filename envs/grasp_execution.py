@@ -413,7 +413,7 @@ def make_grasp_executor(
             q_new, ok = topdown_ik(x, y, z_cmd, yaw, q_cmd)
             q_cmd = jnp.where(ok, q_new, q_cmd)
             d = d.replace(ctrl=d.ctrl.at[:6].set(q_cmd).at[handles.gripper_actuator].set(grip))
-            d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: mjx.step(m, dd), d)
+            d = jax.lax.fori_loop(0, schedule.control_substeps, lambda _, dd: scene.step(m, dd), d)
             holding = held(d, body)
             held_after_close = jnp.where(k == k_closed, holding, held_after_close)
             carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by)

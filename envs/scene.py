@@ -72,6 +72,16 @@ class PhysicsOptions:
             raise ValueError(f"PhysicsOptions.cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
 
 
+# Every physics call of a program goes through these two jitted functions. JAX lowers a
+# nested jit once per program and calls it from each site, so tracing is done once, and
+# an XLA that keeps calls (the test suite's CPU setting, tests/conftest.py) also compiles
+# MJX's step once per program rather than once per site (a reset, grasp and settle cycle:
+# ~30% less compile time on a CPU). XLA's default inlines the calls: the program it runs
+# is the one the calls spell out.
+step = jax.jit(mjx.step)
+_forward = jax.jit(mjx.forward)
+
+
 def forward(mx, d):
     """``mjx.forward`` inside a one-trip loop whose trip count XLA cannot see.
 
@@ -82,9 +92,9 @@ def forward(mx, d):
     would copy Warp's shared contact pool into every world.
     """
     if contacts.is_warp(d):
-        return mjx.forward(mx, d)
+        return _forward(mx, d)
     one = 1 + (d.time < -1.0).astype(jnp.int32)  # always 1, but not a compile-time constant
-    return jax.lax.fori_loop(0, one, lambda _, dd: mjx.forward(mx, dd), d)
+    return jax.lax.fori_loop(0, one, lambda _, dd: _forward(mx, dd), d)
 
 
 def parking_position(i: int) -> tuple:

@@ -12,16 +12,25 @@
   several modules compile (the planner at the default camera, for each method) is compiled
   once and loaded elsewhere. A fresh folder each run: the suite always compiles everything
   once, and never trusts an entry from another version of the code.
+* XLA keeps calls (``--xla_disable_hlo_passes=call-inliner``): the env's physics is a
+  nested jit (``envs.scene.step`` and ``forward``) called from several sites of each
+  program, and XLA then compiles it once per program instead of once per site. Compiling,
+  not running, is most of the suite's time on a CPU; the programs' results are the same.
 """
 
 import os
 import shutil
 import tempfile
 
-import pytest
+# Before any backend starts (the first jax computation reads XLA_FLAGS).
+KEEP_CALLS = "--xla_disable_hlo_passes=call-inliner"
+if KEEP_CALLS not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + KEEP_CALLS).strip()
 
-import envs  # noqa: F401  (first: it picks MuJoCo's headless GL back end before any test imports mujoco)
-from idt_jax import compile_cache
+import pytest  # noqa: E402
+
+import envs  # noqa: F401, E402  (first: it picks MuJoCo's headless GL back end before any test imports mujoco)
+from idt_jax import compile_cache  # noqa: E402
 
 _CACHE_VARIABLE = "IDT_JAX_TEST_COMPILATION_CACHE"
 

@@ -54,7 +54,8 @@ def four_device_run(tmp_path_factory):
     """Started first so it compiles on the second core while this process works. Its pca
     cell is the in-process run's (same keys); its maf cell shares the call."""
     workdir = tmp_path_factory.mktemp("four_devices")
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
+    env = dict(os.environ, XLA_FLAGS=flags.strip(), JAX_PLATFORMS="cpu")
     code = FOUR_DEVICES.format(root=ROOT, tests=os.path.join(ROOT, "tests"), workdir=str(workdir))
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     yield proc, workdir
