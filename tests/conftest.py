@@ -15,7 +15,10 @@
 * XLA keeps calls (``--xla_disable_hlo_passes=call-inliner``): the env's physics is a
   nested jit (``envs.scene.step`` and ``forward``) called from several sites of each
   program, and XLA then compiles it once per program instead of once per site. Compiling,
-  not running, is most of the suite's time on a CPU; the programs' results are the same.
+  not running, is most of the suite's time on a CPU: the MJX programs compile in about half
+  the time, while the planner's (whose nested jits are JAX's own) compile ~30% slower
+  (tests/test_planner_golden.py 34 -> 45 s) and attempts run ~30% slower; the whole suite
+  takes a third less time. The programs' results are the same.
 """
 
 import os
