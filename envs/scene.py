@@ -28,6 +28,7 @@ Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import jax
 import jax.numpy as jnp
@@ -72,14 +73,20 @@ class PhysicsOptions:
             raise ValueError(f"PhysicsOptions.cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
 
 
-# Every physics call of a program goes through these two jitted functions. JAX lowers a
-# nested jit once per program and calls it from each site, so tracing is done once, and
-# an XLA that keeps calls (the test suite's CPU setting, tests/conftest.py) also compiles
-# MJX's step once per program rather than once per site (a reset, grasp and settle cycle:
-# ~30% less compile time on a CPU). XLA's default inlines the calls: the program it runs
-# is the one the calls spell out.
-step = jax.jit(mjx.step)
-_forward = jax.jit(mjx.forward)
+# Every physics call of a program goes through ``step`` and ``forward``. With
+# IDT_JAX_SHARED_PHYSICS=1 in the environment when this module is imported (the test suite
+# sets it, with XLA's call inliner off: tests/conftest.py) they are nested jits: JAX traces
+# MJX's step once per program and XLA compiles it once, not once per call site (a reset,
+# grasp and settle cycle: ~30% less compile time on a CPU). Off by default: a nested jit
+# passes the model's arrays as arguments instead of constants and so rounds a few
+# operations differently (a grasp's lift moved by 1e-8 m on this CPU), which the chaotic
+# contact physics of later attempts would amplify; the default programs stay the ones the
+# kept benchmark and Table 3 runs used.
+SHARED_PHYSICS_VARIABLE = "IDT_JAX_SHARED_PHYSICS"
+if os.environ.get(SHARED_PHYSICS_VARIABLE) == "1":
+    step, _forward = jax.jit(mjx.step), jax.jit(mjx.forward)
+else:
+    step, _forward = mjx.step, mjx.forward
 
 
 def forward(mx, d):

@@ -12,20 +12,23 @@
   several modules compile (the planner at the default camera, for each method) is compiled
   once and loaded elsewhere. A fresh folder each run: the suite always compiles everything
   once, and never trusts an entry from another version of the code.
-* XLA keeps calls (``--xla_disable_hlo_passes=call-inliner``): the env's physics is a
-  nested jit (``envs.scene.step`` and ``forward``) called from several sites of each
-  program, and XLA then compiles it once per program instead of once per site. Compiling,
+* Physics compiled once per program: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics
+  a nested jit (``envs.scene.step`` and ``forward``) called from several sites of each
+  program, and XLA keeps calls (``--xla_disable_hlo_passes=call-inliner``), so it compiles
+  that physics once per program instead of once per site. Compiling,
   not running, is most of the suite's time on a CPU: the MJX programs compile in about half
   the time, while the planner's (whose nested jits are JAX's own) compile ~30% slower
   (tests/test_planner_golden.py 34 -> 45 s) and attempts run ~30% slower; the whole suite
-  takes a third less time. The programs' results are the same.
+  takes a third less time. Results round differently (see ``envs/scene.py``).
 """
 
 import os
 import shutil
 import tempfile
 
-# Before any backend starts (the first jax computation reads XLA_FLAGS).
+# Before envs is imported (it reads the variable) and before any backend starts (the first
+# jax computation reads XLA_FLAGS); subprocesses inherit both.
+os.environ["IDT_JAX_SHARED_PHYSICS"] = "1"
 KEEP_CALLS = "--xla_disable_hlo_passes=call-inliner"
 if KEEP_CALLS not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + KEEP_CALLS).strip()
@@ -33,7 +36,11 @@ if KEEP_CALLS not in os.environ.get("XLA_FLAGS", ""):
 import pytest  # noqa: E402
 
 import envs  # noqa: F401, E402  (first: it picks MuJoCo's headless GL back end before any test imports mujoco)
+from envs import scene  # noqa: E402
 from idt_jax import compile_cache  # noqa: E402
+
+if scene.step is scene.mjx.step:  # envs came in before this file set the variable
+    raise RuntimeError("envs was imported before tests/conftest.py set IDT_JAX_SHARED_PHYSICS")
 
 _CACHE_VARIABLE = "IDT_JAX_TEST_COMPILATION_CACHE"
 
