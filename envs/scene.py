@@ -82,8 +82,7 @@ class PhysicsOptions:
 # operations differently (a grasp's lift moved by 1e-8 m on this CPU), which the chaotic
 # contact physics of later attempts would amplify; the default programs stay the ones the
 # kept benchmark and Table 3 runs used.
-SHARED_PHYSICS_VARIABLE = "IDT_JAX_SHARED_PHYSICS"
-if os.environ.get(SHARED_PHYSICS_VARIABLE) == "1":
+if os.environ.get("IDT_JAX_SHARED_PHYSICS") == "1":
     step, _forward = jax.jit(mjx.step), jax.jit(mjx.forward)
 else:
     step, _forward = mjx.step, mjx.forward

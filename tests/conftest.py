@@ -15,9 +15,9 @@
 * Physics compiled once per program: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics
   a nested jit (``envs.scene.step`` and ``forward``) called from several sites of each
   program, and XLA keeps calls (``--xla_disable_hlo_passes=call-inliner``), so it compiles
-  that physics once per program instead of once per site. Compiling,
-  not running, is most of the suite's time on a CPU: the MJX programs compile in about half
-  the time, while the planner's (whose nested jits are JAX's own) compile ~30% slower
+  that physics once per program instead of once per site. Compiling, not running, is most
+  of the suite's time on a CPU: the MJX programs compile in about half the time, while the
+  planner's (whose nested jits are JAX's own) compile ~30% slower
   (tests/test_planner_golden.py 34 -> 45 s) and attempts run ~30% slower; the whole suite
   takes a third less time. Results round differently (see ``envs/scene.py``).
 """
