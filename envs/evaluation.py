@@ -38,7 +38,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from envs import clutter, objects, protocols, report, video
+from envs import clutter, objects, protocols, report, scene, video
 from envs import sensing as sensing_lib
 from envs import grasp_execution as ge
 from idt_jax import planner
@@ -139,7 +139,7 @@ def make_runner(env: clutter.ClutterEnv, config):
 
     worlds = P("worlds")
     sharded = jax.shard_map(local, mesh=mesh, in_specs=(worlds, worlds, worlds, P(), P(), P()), out_specs=worlds, check_vma=False)
-    run = jax.jit(sharded)
+    run = scene.jit(sharded)
     world_sharding = NamedSharding(mesh, worlds)
     compiled = []
     # Seconds spent compiling (ahead of time, once), on the devices, and gathering results.
@@ -485,7 +485,7 @@ def grasp_figure(env, config, path, rows):
     n = int(config.figure_scenes)
     exp = config.experiments[0]
     mask = jnp.asarray(env.object_mask(exp))
-    first = jax.jit(lambda k: env.observe(env.reset(protocols.reset_key(config.protocol, k), mask)))
+    first = scene.jit(lambda k: env.observe(env.reset(protocols.reset_key(config.protocol, k), mask)))
     pcfg = env.planner_config()
     methods = list(config.methods)
     keys = scene_keys(config.seed, 0, 0, n)

@@ -35,7 +35,7 @@ import ml_collections
 import numpy as np
 from flax import struct
 
-from envs import clutter
+from envs import clutter, scene
 from idt_jax import dense, dense_training, planner
 from idt_jax import proposals as proposals_lib
 from idt_jax.camera import wrap_half_pi
@@ -166,7 +166,7 @@ def make_generator(env: clutter.ClutterEnv, c, with_images: bool = False):
     jitter_px, jitter_rad = float(c.jitter_px), math.radians(float(c.jitter_deg))
     k_attempts = int(c.attempts_per_scene)
 
-    def scene(args):
+    def one_scene(args):
         key, replay = args
         k_reset, k_attempts_key = jax.random.split(key)
         state = env.reset(k_reset)
@@ -211,12 +211,12 @@ def make_generator(env: clutter.ClutterEnv, c, with_images: bool = False):
 
     batch = int(c.vmap_worlds)
 
-    @jax.jit
+    @scene.jit
     def run(keys, replay):
         xs = (keys, replay)
         if batch == 1:
-            return jax.lax.map(scene, xs)
-        return jax.lax.map(scene, xs, batch_size=batch or keys.shape[0])
+            return jax.lax.map(one_scene, xs)
+        return jax.lax.map(one_scene, xs, batch_size=batch or keys.shape[0])
 
     def generate(keys, replay: Replay | None = None) -> AttemptRecords:
         keys = jnp.asarray(keys)

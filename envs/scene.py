@@ -75,17 +75,32 @@ class PhysicsOptions:
 
 # Every physics call of a program goes through ``step`` and ``forward``. With
 # IDT_JAX_SHARED_PHYSICS=1 in the environment when this module is imported (the test suite
-# sets it, with XLA's call inliner off: tests/conftest.py) they are nested jits: JAX traces
-# MJX's step once per program and XLA compiles it once, not once per call site (a reset,
-# grasp and settle cycle: ~30% less compile time on a CPU). Off by default: a nested jit
-# passes the model's arrays as arguments instead of constants and so rounds a few
+# sets it) they are nested jits, and programs built with :func:`jit` ask XLA to keep their
+# calls: JAX traces MJX's step once per program and XLA compiles it once, not once per call
+# site (a reset, grasp and settle cycle: ~30% less compile time on a CPU). Off by default: a
+# nested jit passes the model's arrays as arguments instead of constants and so rounds a few
 # operations differently (a grasp's lift moved by 1e-8 m on this CPU), which the chaotic
 # contact physics of later attempts would amplify; the default programs stay the ones the
 # kept benchmark and Table 3 runs used.
-if os.environ.get("IDT_JAX_SHARED_PHYSICS") == "1":
+SHARED_PHYSICS = os.environ.get("IDT_JAX_SHARED_PHYSICS") == "1"
+if SHARED_PHYSICS:
     step, _forward = jax.jit(mjx.step), jax.jit(mjx.forward)
 else:
     step, _forward = mjx.step, mjx.forward
+# XLA's call inliner off for one program (a compile option, not a process-wide flag):
+# programs without physics, such as the planner's, whose nested jits are JAX's own small
+# functions, compile ~30% slower with their calls kept.
+_KEEP_CALLS = {"xla_disable_hlo_passes": "call-inliner"}
+
+
+def jit(fun, **jit_kwargs):
+    """``jax.jit`` for a program that calls the physics (``step`` / ``forward``).
+
+    With shared physics on, the program keeps its calls, so MJX's step and forward compile
+    once in it; otherwise (the default) exactly ``jax.jit(fun, **jit_kwargs)``."""
+    if SHARED_PHYSICS:
+        jit_kwargs["compiler_options"] = {**_KEEP_CALLS, **jit_kwargs.get("compiler_options", {})}
+    return jax.jit(fun, **jit_kwargs)
 
 
 def forward(mx, d):

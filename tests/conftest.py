@@ -14,24 +14,20 @@
   once, and never trusts an entry from another version of the code.
 * Physics compiled once per program: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics
   a nested jit (``envs.scene.step`` and ``forward``) called from several sites of each
-  program, and XLA keeps calls (``--xla_disable_hlo_passes=call-inliner``), so it compiles
-  that physics once per program instead of once per site. Compiling, not running, is most
-  of the suite's time on a CPU: the MJX programs compile in about half the time, while the
-  planner's (whose nested jits are JAX's own) compile ~30% slower
-  (tests/test_planner_golden.py 34 -> 45 s) and attempts run ~30% slower; the whole suite
-  takes a third less time. Results round differently (see ``envs/scene.py``).
+  program, and programs built with ``envs.scene.jit`` keep their calls (XLA's call inliner
+  off for them alone), so XLA compiles that physics once per program instead of once per
+  site. Compiling, not running, is most of the suite's time on a CPU: the MJX programs
+  compile in about half the time; attempts run ~30% slower. Every other program (the
+  planner's, the networks') compiles as usual. Results round differently (see
+  ``envs/scene.py``).
 """
 
 import os
 import shutil
 import tempfile
 
-# Before envs is imported (it reads the variable) and before any backend starts (the first
-# jax computation reads XLA_FLAGS); subprocesses inherit both.
+# Before envs is imported (it reads the variable); subprocesses inherit it.
 os.environ["IDT_JAX_SHARED_PHYSICS"] = "1"
-KEEP_CALLS = "--xla_disable_hlo_passes=call-inliner"
-if KEEP_CALLS not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + KEEP_CALLS).strip()
 
 import pytest  # noqa: E402
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import envs
+from envs import scene
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +35,7 @@ _ARRANGE = {}
 def _state_with(env, poses):
     """A State with object i of the set at (x, y, yaw) resting on the table (slot i + 1)."""
     if id(env) not in _ARRANGE:  # compiled once for the module
-        _ARRANGE[id(env)] = jax.jit(env.arrange)
+        _ARRANGE[id(env)] = scene.jit(env.arrange)
     return _ARRANGE[id(env)](np.arange(len(poses)), np.asarray(poses, np.float32))
 
 

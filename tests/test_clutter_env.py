@@ -19,7 +19,7 @@ def dense_env():
 
 @pytest.fixture(scope="module")
 def scenes(dense_env):
-    reset = jax.jit(dense_env.reset)
+    reset = scene.jit(dense_env.reset)
     everything = dense_env.object_mask("exp2")
     exp1_only = dense_env.object_mask("exp1")
     return {
@@ -129,7 +129,7 @@ def cycle_results():
         _, seg_after = env.observe(after)
         return state, grasp, info, after, (seg == 1).sum(), (seg_after == 1).sum()
 
-    cycle = jax.jit(cycle)
+    cycle = scene.jit(cycle)
     return env, [cycle(jax.random.PRNGKey(k)) for k in range(3)]
 
 
@@ -220,7 +220,7 @@ def test_pads_free_sees_a_known_obstacle_under_one_pad():
     poses = np.array([[0.0, 0.0, 0.0], [0.025 + 0.012 + 0.045, 0.0, 0.0], [-0.15, 0.1, 0.0], [-0.15, -0.1, 0.0], [0.1, -0.11, 0.0]])
     # One program for the three questions (arranging and checking both run MJX's collision
     # detection: compiled together, it is compiled once).
-    check = jax.jit(lambda p, yaw: env.pads_free(env.arrange(slot_object, p), ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
+    check = scene.jit(lambda p, yaw: env.pads_free(env.arrange(slot_object, p), ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
     free, hit = check(poses, 0.0)
     assert not bool(free) and names[int(hit)] == "green_box"
     free, hit = check(poses, np.pi / 2)

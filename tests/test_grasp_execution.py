@@ -69,7 +69,7 @@ def outcome():
         return execute(d, ge.GraspCommand(x, y, jnp.float32(GRASP_Z), yaw, jnp.float32(WIDTH)), 0, arm=arm)
 
     cases = jnp.asarray([c[:9] for c in CASES], jnp.float32)
-    run = jax.jit(attempt)  # the arm model is an argument: one compilation serves all three
+    run = scene.jit(attempt)  # the arm model is an argument: one compilation serves all three
 
     def run_all():
         outs = [run(c, ge.GraspSchedule().arm()) for c in cases]

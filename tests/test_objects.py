@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import objects
+from envs import objects, scene
 from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
@@ -23,7 +23,7 @@ def renders():
     def render(obj, yaw):
         return env.observe(env.arrange(obj[None], jnp.stack([0.0, 0.0, yaw])[None]))
 
-    render = jax.jit(render)
+    render = scene.jit(render)
     out = {}
     for i, name in enumerate(env.object_names):
         depth, seg = render(jnp.int32(i), jnp.float32(0.3))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter, contacts
+from envs import clutter, contacts, scene
 from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
@@ -37,7 +37,7 @@ def warp_run():
         return state, near, contacts.penetrating_count(d), grasp, after, info, jnp.sum(env.observe(after)[1] == 1)
 
     keys = jax.random.split(jax.random.PRNGKey(3), WORLDS)
-    return env, jax.jit(jax.vmap(cycle))(keys)
+    return env, scene.jit(jax.vmap(cycle))(keys)
 
 
 def test_contact_questions_keep_worlds_apart(warp_run):
