@@ -45,6 +45,7 @@ c = tiny_config({workdir!r})
 # Two methods x 2 scenes = 4 worlds: one call, one world per device, two cells mixed in it.
 c.methods = ("pca", "maf")
 c.scenes = 2
+c.videos = 0  # the in-process run films; this one records no motion and renders no clips (~35 s of CPU)
 evaluation.run(c, progress_bar=False)
 """
 
