@@ -11,6 +11,7 @@ from test_eval import check_rate, read_trials, tiny_config
 @pytest.mark.slow
 def test_clear_protocol_summary(tmp_path):
     c = tiny_config(tmp_path, "clear")
+    c.videos = 0  # clips are test_eval.py's; unfilmed, the run renders nothing (~15 s of CPU)
     result = evaluation.run(c, progress_bar=False)
     e = result["experiments"]["exp1"]["pca"]
     check_rate(e)
