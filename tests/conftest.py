@@ -8,10 +8,17 @@
   its module's name, so a module's fixtures (compiled once) stay on one worker, and modules
   that share a session fixture can name one group and one worker.
 * One compilation per program per run: the run keeps a persistent compilation cache in a
-  fresh temporary folder (deleted at the end), shared by both workers, so a program that
-  several modules compile (the planner at the default camera, for each method) is compiled
-  once and loaded elsewhere. A fresh folder each run: the suite always compiles everything
-  once, and never trusts an entry from another version of the code.
+  fresh temporary folder (deleted at the end), shared by both workers and every subprocess,
+  so a program that several modules compile (the planner at the default camera, for each
+  method) is compiled once and loaded elsewhere. Every program is kept, however quick to
+  compile: the tests' eager operations are thousands of small programs (a few hundredths
+  of a second each, about a tenth of the suite's CPU time), mostly the same ones in each
+  process. A fresh folder each run: the suite always compiles everything once, and never
+  trusts an entry from another version of the code.
+* XLA's fast-compile preset (``--xla_cpu_opt_preset``) for every test process: the MJX
+  programs compile with ~9% less CPU time (paired compiles of the grasp-execution program)
+  and run as fast; their results are bit for bit the default's (that program's final
+  states). Compiling is most of the suite's time on a CPU.
 * Physics kept as calls: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics a nested
   jit (``envs.scene.step`` and ``forward``), and programs built with ``envs.scene.jit`` keep
   their calls (XLA's call inliner off for them alone). Compiling, not running, is most of
@@ -27,6 +34,8 @@ import tempfile
 
 # Before envs is imported (it reads the variable); subprocesses inherit it.
 os.environ["IDT_JAX_SHARED_PHYSICS"] = "1"
+# Before JAX starts its CPU client (it reads XLA_FLAGS once); subprocesses inherit it.
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_opt_preset=CPU_OPT_PRESET_FAST_COMPILE").strip()
 
 import pytest  # noqa: E402
 
@@ -46,7 +55,7 @@ def pytest_configure(config):
     if _CACHE_VARIABLE not in os.environ:
         os.environ[_CACHE_VARIABLE] = tempfile.mkdtemp(prefix="idt-jax-test-xla-")
         config._idt_jax_cache_owner = True
-    compile_cache.enable(os.environ[_CACHE_VARIABLE], min_compile_time_s=0.5)
+    compile_cache.enable(os.environ[_CACHE_VARIABLE], min_compile_time_s=0.0)
 
 
 def pytest_unconfigure(config):

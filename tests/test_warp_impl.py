@@ -4,19 +4,24 @@ Warp pools the contacts of all worlds of a vmapped call in one unbatched list, s
 per-world contact question (``envs.contacts``) and every merge of two Data
 (``mjx.Data.where``) must keep worlds apart. Two worlds of dense exp2 scenes, vmapped:
 reset -> observe -> idt grasp of slot 1 -> execute. Warp's CPU kernels compile in about a
-minute the first time (cached under ~/.cache/warp after that).
+minute the first time (cached under ~/.cache/warp after that); here at -O0 instead of
+Warp's -O2 for CPUs, which cut a cold run of this module from 83 to 69 s.
 """
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import warp
 
 import envs
 from envs import clutter, contacts, scene
 from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
+
+# Before the first kernel loads (a process-wide setting; no other module uses Warp).
+warp.config.optimization_level = 0
 
 WORLDS = 2
 
