@@ -15,17 +15,16 @@
   of a second each, about a tenth of the suite's CPU time), mostly the same ones in each
   process. A fresh folder each run: the suite always compiles everything once, and never
   trusts an entry from another version of the code.
-* XLA's fast-compile preset (``--xla_cpu_opt_preset``) for every test process: the MJX
-  programs compile with ~9% less CPU time (paired compiles of the grasp-execution program)
-  and run as fast; their results are bit for bit the default's (that program's final
-  states). Compiling is most of the suite's time on a CPU.
+* XLA's fast-compile preset (``--xla_cpu_opt_preset``) for every test process: the
+  grasp-execution program compiled with ~9% less CPU time (four paired compiles), ran as
+  fast and ended in bit-identical states. Compiling is most of the suite's time on a CPU.
 * Physics kept as calls: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics a nested
   jit (``envs.scene.step`` and ``forward``), and programs built with ``envs.scene.jit`` keep
   their calls (XLA's call inliner off for them alone). Compiling, not running, is most of
-  the suite's time on a CPU: the MJX programs compile in about half the time (XLA still
-  clones the physics for each call site: see envs/README.md); attempts run ~30% slower.
-  Every other program (the planner's, the networks') compiles as usual. Results round
-  differently (see ``envs/scene.py``).
+  the suite's time on a CPU: a reset, grasp and settle cycle compiles in ~30% less time
+  (XLA still clones the physics for each call site: see envs/README.md); attempts run ~30%
+  slower. Every other program (the planner's, the networks') compiles as usual. Results
+  round differently (see ``envs/scene.py``).
 """
 
 import os
@@ -34,8 +33,11 @@ import tempfile
 
 # Before envs is imported (it reads the variable); subprocesses inherit it.
 os.environ["IDT_JAX_SHARED_PHYSICS"] = "1"
-# Before JAX starts its CPU client (it reads XLA_FLAGS once); subprocesses inherit it.
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_opt_preset=CPU_OPT_PRESET_FAST_COMPILE").strip()
+# Before JAX starts its CPU client (it reads XLA_FLAGS once); subprocesses inherit it, and
+# xdist's workers, which run this file again, find it already there.
+_FAST_COMPILE = "--xla_cpu_opt_preset=CPU_OPT_PRESET_FAST_COMPILE"
+if _FAST_COMPILE not in os.environ.get("XLA_FLAGS", "").split():
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
 
 import pytest  # noqa: E402
 

@@ -20,7 +20,7 @@ from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
 
-# Before the first kernel loads (a process-wide setting; no other module uses Warp).
+# Before the first kernel loads (a process-wide setting; no other module runs Warp's kernels).
 warp.config.optimization_level = 0
 
 WORLDS = 2
