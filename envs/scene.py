@@ -87,19 +87,27 @@ if SHARED_PHYSICS:
     step, _forward = jax.jit(mjx.step), jax.jit(mjx.forward)
 else:
     step, _forward = mjx.step, mjx.forward
-# XLA's call inliner off for one program (a compile option, not a process-wide flag):
-# programs without physics, such as the planner's, whose nested jits are JAX's own small
-# functions, compile ~30% slower with their calls kept.
-_KEEP_CALLS = {"xla_disable_hlo_passes": "call-inliner"}
+# Compile options for the programs :func:`jit` builds with shared physics on (options of
+# one compilation, not process-wide flags):
+# - XLA's call inliner off: programs without physics, such as the planner's, whose nested
+#   jits are JAX's own small functions, compile ~30% slower with their calls kept.
+# - LLVM at -O0 (XLA's backend level; the default is 2): the test suite compiles far more
+#   than it simulates. On a 2-core CPU, one process each: the evaluation test's program
+#   compiled in 68 s instead of 80 s and ran its attempts in 7.6 s instead of 3.3 s (124 ->
+#   107 CPU-s); tests/test_clutter_env.py took 153 instead of 174 CPU-s; the grasp-data
+#   module, which simulates more, broke even (149 vs 152 s). Code generation only: the same
+#   operations, rounded as the machine code rounds them.
+_SHARED_PHYSICS_OPTIONS = {"xla_disable_hlo_passes": "call-inliner", "xla_backend_optimization_level": 0}
 
 
 def jit(fun, **jit_kwargs):
     """``jax.jit`` for a program that calls the physics (``step`` / ``forward``).
 
-    With shared physics on, the program keeps its calls, so MJX's step and forward compile
-    once in it; otherwise (the default) exactly ``jax.jit(fun, **jit_kwargs)``."""
+    With shared physics on (the test suite), the program keeps its calls and is compiled
+    for compile speed (``_SHARED_PHYSICS_OPTIONS``); otherwise (the default) exactly
+    ``jax.jit(fun, **jit_kwargs)``."""
     if SHARED_PHYSICS:
-        jit_kwargs["compiler_options"] = {**_KEEP_CALLS, **jit_kwargs.get("compiler_options", {})}
+        jit_kwargs["compiler_options"] = {**_SHARED_PHYSICS_OPTIONS, **jit_kwargs.get("compiler_options", {})}
     return jax.jit(fun, **jit_kwargs)
 
 

@@ -20,7 +20,8 @@
   fast and ended in bit-identical states. Compiling is most of the suite's time on a CPU.
 * Physics kept as calls: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics a nested
   jit (``envs.scene.step`` and ``forward``), and programs built with ``envs.scene.jit`` keep
-  their calls (XLA's call inliner off for them alone). Compiling, not running, is most of
+  their calls (XLA's call inliner off for them alone) and are compiled at LLVM -O0
+  (``envs/scene.py`` gives the measured trade). Compiling, not running, is most of
   the suite's time on a CPU: a reset, grasp and settle cycle compiles in ~30% less time
   (XLA still clones the physics for each call site: see envs/README.md); attempts run ~30%
   slower. Every other program (the planner's, the networks') compiles as usual. Results
