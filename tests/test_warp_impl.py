@@ -20,14 +20,14 @@ from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
 
-# Before the first kernel loads (a process-wide setting; no other module runs Warp's kernels).
-warp.config.optimization_level = 0
-
 WORLDS = 2
 
 
 @pytest.fixture(scope="module")
 def warp_run():
+    # Before the first kernel loads; a process-wide setting, so set only where Warp runs (no
+    # other module runs Warp's kernels), not at collection.
+    warp.config.optimization_level = 0
     env = envs.make("ur5_clutter", object_set="exp2", physics_impl="warp", warp_worlds=WORLDS, image_width=96, image_height=72)
     params = planner.default_params("idt")
     pcfg = env.planner_config()
