@@ -14,6 +14,13 @@ attempts/s = steps/s / physics steps per attempt.
     # the contact variants' attempt cost alone, on the base row's scenes and grasps:
     python bench/bench_clutter.py --worlds 2048 --ray_chunks 64 --variants_attempt_only \
         --variant condim3 physics.pad_condim=3 --variant elliptic physics.cone=elliptic
+    # MJX-Warp's solver budget, judged by the outcomes on the same scenes and grasps:
+    python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 --config physics_impl=warp --variants_attempt_only \
+        --variant it15 physics.iterations=15 --variant it20 physics.iterations=20
+
+Each row also gives its success rate, on MJX-Warp the share of the attempts' physics steps
+whose solver stopped at its iteration limit (MJX's JAX solver does not report it), and for
+an attempt-only row the share of attempts that ended for the same reason as in the base row.
 
 Every (variant, world count) row is compiled first, all at once, then timed alone; all rows
 draw the same scenes (the same keys).
@@ -114,8 +121,10 @@ def build(variant, a):
         jax.vmap(plan_one),
         jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1)),
     )
-    steps = int(round((env.schedule.phase_ends()[-1] + env.config.after_attempt_settle_s) / float(env.model.opt.timestep)))
-    return env, fns, steps, overrides
+    dt = float(env.model.opt.timestep)
+    attempt_steps = int(round(env.schedule.phase_ends()[-1] / dt))
+    steps = attempt_steps + int(round(env.config.after_attempt_settle_s / dt))
+    return env, fns, steps, attempt_steps, overrides
 
 
 def compile_row(fns, n, attempt_only=False):
@@ -133,13 +142,28 @@ def compile_row(fns, n, attempt_only=False):
     return [c for c, _ in out], dict(zip(("reset", "observe", "plan", "attempt"), (t for _, t in out)))
 
 
-def time_attempt_row(programs, n, states, grasps):
+def outcomes(info, attempt_steps, base_reasons=None):
+    """A row's grasp outcomes: success rate; the share of the attempts' physics steps that
+    ended with the solver at its iteration limit (MJX-Warp; None where not measured); and,
+    for a row run on the base row's scenes and grasps, the share of attempts that ended for
+    the same reason as there (how much the variant changes outcomes, not just cost)."""
+    limit_steps = np.asarray(info.solver_limit_steps)
+    out = dict(
+        success_rate=float(np.mean(np.asarray(info.success))),
+        solver_limit_step_share=float(np.mean(limit_steps) / attempt_steps) if np.all(limit_steps >= 0) else None,
+    )
+    if base_reasons is not None:
+        out["same_reason_as_base"] = float(np.mean(np.asarray(info.reason) == base_reasons))
+    return out
+
+
+def time_attempt_row(programs, n, states, grasps, base_reasons, attempt_steps):
     """An attempt-only row: the attempt program on another row's states and grasps."""
     t_att, (_, info) = timed(programs[3], states, grasps, repeats=1)
-    return dict(worlds=n, attempts_per_s=n / t_att, success_rate=float(np.mean(np.asarray(info.success))))
+    return dict(worlds=n, attempts_per_s=n / t_att, **outcomes(info, attempt_steps, base_reasons))
 
 
-def time_row(env, programs, n):
+def time_row(env, programs, n, attempt_steps):
     reset, observe, plan, attempt = programs
     keys = jax.random.split(jax.random.PRNGKey(0), n)  # the same scenes in every row
     t_reset, states = timed(reset, keys, repeats=1)
@@ -147,7 +171,7 @@ def time_row(env, programs, n):
     t_plan, grasps = timed(plan, depth, seg)
     t_att, (_, info) = timed(attempt, states, grasps, repeats=1)
     cycle = t_obs + t_plan + t_att
-    return states, dict(
+    return states, np.asarray(info.reason), dict(
         worlds=n,
         resets_per_s=n / t_reset,
         images_per_s=n / t_obs,
@@ -155,7 +179,7 @@ def time_row(env, programs, n):
         attempts_per_s=n / t_att,
         cycles_per_s=n / cycle,
         share=dict(rays=t_obs / cycle, planning=t_plan / cycle, physics=t_att / cycle),
-        success_rate=float(np.mean(np.asarray(info.success))),
+        **outcomes(info, attempt_steps),
         valid_grasps=float(np.mean(np.asarray(grasps.valid))),
         placement_ok=float(np.mean(np.asarray(states.placement_ok))),
     )
@@ -206,15 +230,15 @@ def main():
 
     rows, c_rates, base_inputs = [], {}, {}
     for name, n in jobs:
-        env, _, steps, overrides = built[name]
+        env, _, steps, attempt_steps, overrides = built[name]
         if attempt_only(name):
             states = base_inputs[n][0]
-            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n])
+            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n], attempt_steps)
         else:
-            states, row = time_row(env, programs[(name, n)][0], n)
+            states, reasons, row = time_row(env, programs[(name, n)][0], n, attempt_steps)
             if a.variants_attempt_only:  # the variants' attempts start from these scenes and grasps
                 _, observe, plan, _ = programs[(name, n)][0]
-                base_inputs[n] = (states, plan(*observe(states)))
+                base_inputs[n] = (states, plan(*observe(states)), reasons)
         if name not in c_rates:  # the variant's own physics, same scene
             c_rates[name] = c_mujoco_steps_per_s(env, states)
             print(f"device: {device}; {name}: C MuJoCo {c_rates[name][0]:,.0f} steps/s on {c_rates[name][1]} cores", flush=True)
@@ -230,20 +254,19 @@ def main():
                 json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, nv=int(env.model.nv),
                                cores=cores, rows=rows), f, indent=1)
     print(f"{a.width}x{a.height} images; C MuJoCo attempts/s = its steps/s / the row's physics steps per attempt")
-    print("| variant | worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C | cycle: rays / plan / physics | success |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|")
+    print("| variant | worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C "
+          "| cycle: rays / plan / physics | success | solver at limit | same reason as base |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|")
+    share = lambda x: "-" if x is None else f"{100 * x:.2f}%"
     for r in rows:
-        if "share" not in r:  # an attempt-only row
-            print(f"| {r['variant']} | {r['worlds']} | - | - | - | {r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | "
-                  f"{r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | - | {r['success_rate']:.3f} |")
-            continue
-        s = r["share"]
+        s = r.get("share")  # None: an attempt-only row
+        cycle = "-" if s is None else f"{100 * s['rays']:.0f}% / {100 * s['planning']:.0f}% / {100 * s['physics']:.0f}%"
+        rates = ("-", "-", "-") if s is None else tuple(f"{r[k]:,.0f}" for k in ("resets_per_s", "images_per_s", "plans_per_s"))
         print(
-            f"| {r['variant']} | {r['worlds']} | {r['resets_per_s']:,.0f} | {r['images_per_s']:,.0f} | {r['plans_per_s']:,.0f} | "
-            f"{r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | {r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | "
-            f"{100 * s['rays']:.0f}% / {100 * s['planning']:.0f}% / {100 * s['physics']:.0f}% | {r['success_rate']:.3f} |"
+            f"| {r['variant']} | {r['worlds']} | {' | '.join(rates)} | {r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | "
+            f"{r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | {cycle} | {r['success_rate']:.3f} | "
+            f"{share(r['solver_limit_step_share'])} | {share(r.get('same_reason_as_base'))} |"
         )
-
 
 if __name__ == "__main__":
     main()

@@ -157,6 +157,10 @@ class StepInfo:
     # nothing in the scene (grasp_execution.make_pad_check).
     pads_free: jax.Array
     pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
+    # Physics steps of the attempt that ended with the constraint solver at its iteration
+    # limit (MJX-Warp; -1 on MJX's JAX implementation, which does not report it; 0 when no
+    # attempt ran).
+    solver_limit_steps: jax.Array
     # ``execute_grasp(..., record=True)`` only: (n_control, nq) qpos after each control step
     # of the attempt (the arm's motion before it goes home; for videos).
     qpos_trace: jax.Array | tuple = ()
@@ -614,6 +618,7 @@ class ClutterEnv:
             tcp=jnp.stack([command.x, command.y, command.z]),
             pads_free=pads_free,
             pads_hit=pads_hit,
+            solver_limit_steps=jnp.where(attempted | (info.solver_limit_steps < 0), info.solver_limit_steps, 0),
             qpos_trace=info.trace if record else (),
         )
         return new_state, step_info

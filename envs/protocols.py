@@ -62,6 +62,7 @@ class Attempts:
     pads_hit: jax.Array  # int32: what they overlapped, index into env.object_names (-1 none, -2 table)
     grasp_depth: jax.Array  # planned finger-tip depth along the camera axis, metres
     surface_depth: jax.Array  # depth of the target's top, where (u, v) is read, metres
+    solver_limit_steps: jax.Array  # int32: physics steps with the solver at its iteration limit (-1: not measured)
 
 
 @struct.dataclass
@@ -105,6 +106,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
         pads_hit=info.pads_hit,
         grasp_depth=grasp.depth,
         surface_depth=grasp.surface_depth,
+        solver_limit_steps=info.solver_limit_steps,
     )
 
 

@@ -117,6 +117,20 @@ def _pads_free(rows):
     return {"pads_free_rate": free / len(checked) if checked else None, "pads_checked": len(checked), "pads_free": free}
 
 
+def _solver_limit(rows):
+    """Attempts whose physics hit the solver's iteration limit (rows from MJX-Warp only)."""
+    measured = [r for r in rows if r.get("solver_limit_steps") is not None]
+    if not measured:
+        return {}
+    at_limit = [r for r in measured if r["solver_limit_steps"] > 0]
+    return {"solver_limit": {
+        "attempts_measured": len(measured),
+        "attempts_at_limit": len(at_limit),
+        "steps_at_limit": sum(r["solver_limit_steps"] for r in measured),
+        "success_rate_at_limit": sum(r["success"] for r in at_limit) / len(at_limit) if at_limit else None,
+    }}
+
+
 def summarize(rows: list[dict], protocol: str, object_names) -> dict:
     """Trial rows (see ``evaluation.trial_rows``) -> ``{"experiments": {exp: {method: {...}}},
     "paired": {exp: {"a-b": {...}}}}``.
@@ -125,7 +139,9 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
     with its Wilson ``ci95`` (attempts as independent trials) and ``ci95_scenes`` (scene-
     clustered bootstrap), ``macro_success_rate`` (mean of the per-object rates, as the paper's
     totals are), per object the same, failure ``reasons``, ``blocked_by``, and where the rows
-    carry the ground-truth pad check, ``pads_free_rate`` and ``blocked`` split by it.
+    carry the ground-truth pad check, ``pads_free_rate`` and ``blocked`` split by it; where
+    they carry the solver's iteration count (MJX-Warp), ``solver_limit``: how many attempts
+    had a physics step end at the iteration limit, and those attempts' success rate.
     ``paired[exp]["a-b"]`` (the first method against each other one) is the difference of
     the success rates on the scenes both ran, with a paired scene bootstrap ``ci95``.
     ``clear`` adds ``percent_cleared`` (objects removed / objects placed) and
@@ -157,6 +173,7 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             blocked = [r for r in good if r["reason"] == "blocked"]
             entry["blocked_by"] = dict(sorted(Counter(r["blocked_by"] for r in blocked).items()))
             entry.update(_pads_free(good))
+            entry.update(_solver_limit(good))
             if entry["pads_checked"]:
                 # Was the obstacle under a pad before the descent (planner or perception) or did
                 # it arrive during it (pushed, physics)?

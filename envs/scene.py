@@ -126,6 +126,26 @@ def forward(mx, d):
     return jax.lax.fori_loop(0, one, lambda _, dd: _forward(mx, dd), d)
 
 
+def steps_counting_solver_limit(mx, d, n: int):
+    """``n`` physics steps -> ``(d, at_limit)``: int32, how many of them ended with the
+    constraint solver stopped by its iteration limit (``mx.opt.iterations``) rather than by
+    its tolerance, -1 where not measured.
+
+    MJX-Warp records each world's iteration count (``Data._impl.solver_niter``); MJX's JAX
+    solver keeps its count inside its loop and never writes it back (it stays 0), so on the
+    JAX implementation the steps are plain and ``at_limit`` is -1."""
+    if not contacts.is_warp(d):
+        return jax.lax.fori_loop(0, n, lambda _, dd: step(mx, dd), d), jnp.int32(-1)
+    limit = int(mx.opt.iterations)
+
+    def one(_, carry):
+        dd, at_limit = carry
+        dd = step(mx, dd)
+        return dd, at_limit + jnp.sum(dd._impl.solver_niter >= limit).astype(jnp.int32)
+
+    return jax.lax.fori_loop(0, n, one, (d, jnp.int32(0)))
+
+
 def parking_position(i: int) -> tuple:
     return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], PARKING_HEIGHT_M)
 

@@ -139,6 +139,8 @@ def test_paper_protocol_summary_and_trials(paper_run):
     commanded = [r for r in counted if r["reason"] not in ("invalid_grasp", "unreachable")]
     assert all(isinstance(r["pads_free"], bool) for r in commanded)
     assert e["pads_checked"] == len(commanded)
+    # MJX's JAX solver does not report its iterations: the trials say "not measured".
+    assert all(r["solver_limit_steps"] is None for r in rows) and "solver_limit" not in e
     assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
     # Where the wall time went: one compilation, then device calls, gathers and trial rows.
     t = summary["timings"]

@@ -75,6 +75,17 @@ def test_summary_macro_rate_pairs_and_pad_checks():
     assert summary["experiments"]["exp2"]["maf"]["blocked_pads_free"]["obstacle_there"] == 6
 
 
+def test_solver_limit_counts_only_rows_that_measured_it():
+    rows = rows_for("idt", [[1, 0, 1] for _ in range(2)])
+    assert "solver_limit" not in report.summarize(rows, "paper", ("apple", "banana"))["experiments"]["exp2"]["idt"]
+    for i, r in enumerate(rows):  # 6 attempts: steps at the limit 0, 3, 0, 3, ...; the last one unmeasured
+        r["solver_limit_steps"] = None if i == 5 else 3 * (i % 2)
+    e = report.summarize(rows, "paper", ("apple", "banana"))["experiments"]["exp2"]["idt"]["solver_limit"]
+    at_limit = [r for r in rows[:5] if r["solver_limit_steps"]]
+    assert e["attempts_measured"] == 5 and e["attempts_at_limit"] == len(at_limit) == 2 and e["steps_at_limit"] == 6
+    assert e["success_rate_at_limit"] == pytest.approx(np.mean([r["success"] for r in at_limit]))
+
+
 def test_clearing_rates_and_their_scene_intervals():
     # Clutter removal, 20 scenes of 5 objects: 10 cleared in 5 straight successes, 10 stopped
     # after 2 failures with nothing removed. Cleared 50 of 100; attempts per cleared object

@@ -70,6 +70,10 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
     assert np.all(np.asarray(grasp.valid))
     assert np.all(np.isfinite(np.asarray(after.data.qpos)))
     assert after.data._impl.contact__dist.shape == state.data._impl.contact__dist.shape  # merges kept the pool shared
+    # Warp reports its solver's iterations: a count per world, at most one per physics step.
+    attempt_steps = round(env.schedule.phase_ends()[-1] / float(env.model.opt.timestep))
+    limit_steps = np.asarray(info.solver_limit_steps)
+    assert limit_steps.shape == (WORLDS,) and np.all((0 <= limit_steps) & (limit_steps <= attempt_steps)), limit_steps
     for w in range(WORLDS):
         reason = clutter.ENV_REASONS[int(info.reason[w])]
         assert bool(info.success[w]) == (reason == "ok")
