@@ -25,7 +25,8 @@ an attempt-only row the share of attempts that ended for the same reason as in t
 Every (variant, world count) row is compiled first, all at once, then timed alone; all rows
 draw the same scenes (the same keys).
 
-GPU only: on XLA's CPU backend vmapped MJX runs pathologically slowly (jax 0.10.2, this
+GPU only for MJX's JAX implementation (``physics_impl=warp`` runs on a CPU at a few worlds):
+on XLA's CPU backend vmapped MJX-JAX runs pathologically slowly (jax 0.10.2, this
 repo's CPU machine: a vmapped one-world ``reset`` ran > 5 min, the same function un-vmapped
 0.6 s). On a CPU, ``experiments/contact_load.py`` times attempts one world at a time.
 """
