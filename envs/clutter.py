@@ -222,6 +222,8 @@ class ClutterEnv:
             [slotted[o] for o in template_objects], physics, [f"slot{i + 1}" for i in range(n_slots)]
         )
         self.mx = mjx.put_model(self.model, impl=c.physics_impl)
+        if c.physics_impl == "warp":  # its attempts count the solver's limit: no print of it
+            self.mx = scene.without_solver_limit_warning(self.mx)
         self._shapes = {k: jnp.asarray(v) for k, v in scene.slot_shapes(slotted).items()}
         n_template = len(self.slot_template)
         self._slot_geoms = np.asarray(self.model.body_geomadr)[list(self.handles.object_body)][:, None] + np.arange(n_template)

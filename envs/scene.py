@@ -146,6 +146,19 @@ def steps_counting_solver_limit(mx, d, n: int):
     return jax.lax.fori_loop(0, n, one, (d, jnp.int32(0)))
 
 
+def without_solver_limit_warning(mx):
+    """The MJX-Warp model ``mx`` without Warp's print when a step's solver reaches its
+    iteration limit. Warp prints it from every world at every such step, which floods a GPU
+    run's log with one line per event; the attempts count those steps instead
+    (:func:`steps_counting_solver_limit`, ``solver_limit`` in summary.json). Every other
+    overflow warning (contact and constraint pools, line search, bad accelerations) stays."""
+    from mujoco.mjx.third_party import mujoco_warp  # Warp's model only; needs warp-lang
+
+    options = mx.opt._impl
+    quiet = int(options.warn_overflow) & ~int(mujoco_warp.OverflowType.ITERATIONS)
+    return mx.replace(opt=mx.opt.replace(_impl=options.replace(warn_overflow=quiet)))
+
+
 def parking_position(i: int) -> tuple:
     return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], PARKING_HEIGHT_M)
 

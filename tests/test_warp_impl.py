@@ -70,7 +70,11 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
     assert np.all(np.asarray(grasp.valid))
     assert np.all(np.isfinite(np.asarray(after.data.qpos)))
     assert after.data._impl.contact__dist.shape == state.data._impl.contact__dist.shape  # merges kept the pool shared
-    # Warp reports its solver's iterations: a count per world, at most one per physics step.
+    # Warp reports its solver's iterations: a count per world, at most one per physics step;
+    # counted, so Warp's own print of it is off, and its other overflow warnings stay on.
+    from mujoco.mjx.third_party import mujoco_warp
+
+    assert int(env.mx.opt._impl.warn_overflow) == int(mujoco_warp.OverflowType.ALL) & ~int(mujoco_warp.OverflowType.ITERATIONS)
     attempt_steps = round(env.schedule.phase_ends()[-1] / float(env.model.opt.timestep))
     limit_steps = np.asarray(info.solver_limit_steps)
     assert limit_steps.shape == (WORLDS,) and np.all((0 <= limit_steps) & (limit_steps <= attempt_steps)), limit_steps
