@@ -269,5 +269,6 @@ def main():
             f"{share(r['solver_limit_step_share'])} | {share(r.get('same_reason_as_base'))} |"
         )
 
+
 if __name__ == "__main__":
     main()
