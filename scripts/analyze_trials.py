@@ -3,7 +3,8 @@
     python scripts/analyze_trials.py workdirs/eval_paper/trials.jsonl [--objects clamp yellow_duckie]
 
 Prints, per experiment and method: failure reasons (% of counted attempts), what blocked
-descents pressed into, physics errors per object; for each object asked for: its reasons
+descents pressed into, attempts at the solver's iteration limit (MJX-Warp runs), physics
+errors per object; for each object asked for: its reasons
 and success per planner branch, and the mean commanded TCP height; and where
 ``unreachable`` attempts were commanded (x, y, z ranges).
 
@@ -36,6 +37,20 @@ def pct(counter, total):
 
 
 GENERATOR_MIN_OBSTACLE_MM = 50.0  # datagen.GeneratorConfig.obstacle_gap_m[0]
+
+
+def solver_limit_line(counted):
+    """One line on the attempts whose physics hit the solver's iteration limit, or None where
+    the trials do not carry the count (MJX's JAX implementation does not report it)."""
+    measured = [r for r in counted if r.get("solver_limit_steps") is not None]
+    if not measured:
+        return None
+    at_limit = [r for r in measured if r["solver_limit_steps"] > 0]
+    success = {True: [r["success"] for r in at_limit], False: [r["success"] for r in measured if not r["solver_limit_steps"]]}
+    rate = lambda xs: f"{100 * np.mean(xs):.1f}%" if xs else "-"
+    return (f"solver at its iteration limit: {len(at_limit)} of {len(measured)} attempts "
+            f"({sum(r['solver_limit_steps'] for r in measured)} steps); success {rate(success[True])} there, "
+            f"{rate(success[False])} elsewhere")
 
 
 def obstacle_table(rows, exp, setting=0):
@@ -73,6 +88,9 @@ def main():
         print("   reasons %:", pct(collections.Counter(r["reason"] for r in counted), n))
         blocked = [r for r in counted if r["reason"] == "blocked"]
         print("   blocked by (% of blocked):", pct(collections.Counter(r.get("blocked_by", "?") for r in blocked), len(blocked)))
+        solver = solver_limit_line(counted)
+        if solver:
+            print("  ", solver)
         errors = [r for r in rs if not r["counted"]]
         if errors:
             print(f"   physics errors: {len(errors)};", dict(collections.Counter(r["object"] for r in errors)))

@@ -62,6 +62,17 @@ def test_obstacle_table_counts_pad_hits_per_method_against_pca():
     assert body["sprite_can (122)"].endswith("| 1 | 4 | 0.25 |")
 
 
+def test_solver_limit_line_only_for_trials_that_carry_the_count():
+    analyze = script("analyze_trials")
+    rows = [row(0, "idt", s, s < 3) for s in range(5)]  # successes in scenes 0-2
+    assert analyze.solver_limit_line(rows) is None  # JAX trials: no count
+    for r, steps in zip(rows, (0, 4, 0, 2, None)):
+        r["solver_limit_steps"] = steps
+    # Measured: 4 attempts; at the limit scenes 1 (success) and 3 (failure); elsewhere 0 and 2 (both successes).
+    assert analyze.solver_limit_line(rows) == (
+        "solver at its iteration limit: 2 of 4 attempts (6 steps); success 50.0% there, 100.0% elsewhere")
+
+
 def test_plot_sweep_orders_settings_by_the_swept_value(tmp_path):
     """Two runs of a density sweep pooled: sorted by the gap's middle, presets resolved,
     metres shown in mm, the figure written."""
