@@ -123,7 +123,7 @@ def build(variant, a):
         jax.vmap(lambda s, g: env.execute_grasp(s, g, target_slot=1)),
     )
     dt = float(env.model.opt.timestep)
-    attempt_steps = int(round(env.schedule.phase_ends()[-1] / dt))
+    attempt_steps = env.schedule.physics_steps(dt)
     steps = attempt_steps + int(round(env.config.after_attempt_settle_s / dt))
     return env, fns, steps, attempt_steps, overrides
 

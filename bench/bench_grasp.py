@@ -61,7 +61,7 @@ def main():
     model, handles, mx, d0 = build()
     execute = ge.make_grasp_executor(mx, handles)
     schedule = ge.GraspSchedule()
-    steps_per_attempt = int(round(schedule.phase_ends()[-1] / (model.opt.timestep * schedule.control_substeps))) * schedule.control_substeps
+    steps_per_attempt = schedule.physics_steps(model.opt.timestep)
 
     q_pre, _ = ge.topdown_ik(0.0, 0.0, 0.135, 0.0, jnp.asarray(scene.Q_NOMINAL, jnp.float32))
     d_pre = ge.place_arm(d0, handles, q_pre, 0.04)

@@ -99,6 +99,11 @@ class GraspSchedule:
         ends = np.cumsum([self.settle_s, self.descend_s, self.dwell_s, self.close_s, self.lift_s, self.hold_s])
         return tuple(float(e) for e in ends)
 
+    def physics_steps(self, timestep: float) -> int:
+        """Physics steps of one attempt at ``timestep`` seconds a step: whole control steps
+        of ``control_substeps`` each, as the executor runs them."""
+        return int(round(self.phase_ends()[-1] / (timestep * self.control_substeps))) * self.control_substeps
+
     def last_dwell_step(self, dt: float) -> int:
         """Index of the last control step (of ``dt`` seconds) before the fingers start to
         close: where the executor checks for a blocked descent, and the pose a clip aims at."""

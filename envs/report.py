@@ -117,18 +117,20 @@ def _pads_free(rows):
     return {"pads_free_rate": free / len(checked) if checked else None, "pads_checked": len(checked), "pads_free": free}
 
 
-def _solver_limit(rows):
-    """Attempts whose physics hit the solver's iteration limit (rows from MJX-Warp only)."""
+def solver_limit_summary(rows):
+    """Attempts whose physics hit the solver's iteration limit, or None where no row carries
+    the count (it comes from MJX-Warp only): ``attempts_measured``, ``attempts_at_limit``,
+    ``steps_at_limit``, ``success_rate_at_limit`` (None without such attempts)."""
     measured = [r for r in rows if r.get("solver_limit_steps") is not None]
     if not measured:
-        return {}
+        return None
     at_limit = [r for r in measured if r["solver_limit_steps"] > 0]
-    return {"solver_limit": {
+    return {
         "attempts_measured": len(measured),
         "attempts_at_limit": len(at_limit),
         "steps_at_limit": sum(r["solver_limit_steps"] for r in measured),
         "success_rate_at_limit": sum(r["success"] for r in at_limit) / len(at_limit) if at_limit else None,
-    }}
+    }
 
 
 def summarize(rows: list[dict], protocol: str, object_names) -> dict:
@@ -173,7 +175,9 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             blocked = [r for r in good if r["reason"] == "blocked"]
             entry["blocked_by"] = dict(sorted(Counter(r["blocked_by"] for r in blocked).items()))
             entry.update(_pads_free(good))
-            entry.update(_solver_limit(good))
+            solver_limit = solver_limit_summary(good)
+            if solver_limit:
+                entry["solver_limit"] = solver_limit
             if entry["pads_checked"]:
                 # Was the obstacle under a pad before the descent (planner or perception) or did
                 # it arrive during it (pushed, physics)?

@@ -29,7 +29,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from envs import objects  # noqa: E402
+from envs import objects, report  # noqa: E402
 
 
 def pct(counter, total):
@@ -42,15 +42,14 @@ GENERATOR_MIN_OBSTACLE_MM = 50.0  # datagen.GeneratorConfig.obstacle_gap_m[0]
 def solver_limit_line(counted):
     """One line on the attempts whose physics hit the solver's iteration limit, or None where
     the trials do not carry the count (MJX's JAX implementation does not report it)."""
-    measured = [r for r in counted if r.get("solver_limit_steps") is not None]
-    if not measured:
+    s = report.solver_limit_summary(counted)
+    if s is None:
         return None
-    at_limit = [r for r in measured if r["solver_limit_steps"] > 0]
-    success = {True: [r["success"] for r in at_limit], False: [r["success"] for r in measured if not r["solver_limit_steps"]]}
-    rate = lambda xs: f"{100 * np.mean(xs):.1f}%" if xs else "-"
-    return (f"solver at its iteration limit: {len(at_limit)} of {len(measured)} attempts "
-            f"({sum(r['solver_limit_steps'] for r in measured)} steps); success {rate(success[True])} there, "
-            f"{rate(success[False])} elsewhere")
+    elsewhere = [r["success"] for r in counted if r.get("solver_limit_steps") == 0]
+    rate = lambda x: "-" if x is None else f"{100 * x:.1f}%"
+    return (f"solver at its iteration limit: {s['attempts_at_limit']} of {s['attempts_measured']} attempts "
+            f"({s['steps_at_limit']} steps); success {rate(s['success_rate_at_limit'])} there, "
+            f"{rate(float(np.mean(elsewhere)) if elsewhere else None)} elsewhere")
 
 
 def obstacle_table(rows, exp, setting=0):

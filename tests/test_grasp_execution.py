@@ -181,6 +181,12 @@ def test_last_dwell_step_is_the_step_before_closing():
     assert s.last_dwell_step(0.01) == 51
 
 
+def test_physics_steps_are_whole_control_steps():
+    assert ge.GraspSchedule().physics_steps(0.004) == 320  # 1.28 s = 160 control steps of 2 x 4 ms
+    # 1.28 s at 3 substeps of 5 ms: 85.33 control steps round to 85, 255 physics steps (not 256).
+    assert ge.GraspSchedule(control_substeps=3).physics_steps(0.005) == 255
+
+
 def test_schedule_refuses_an_unknown_arm_model():
     with pytest.raises(ValueError, match="stop must be one of"):
         ge.GraspSchedule(stop="protective")

@@ -75,7 +75,7 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
     from mujoco.mjx.third_party import mujoco_warp
 
     assert int(env.mx.opt._impl.warn_overflow) == int(mujoco_warp.OverflowType.ALL) & ~int(mujoco_warp.OverflowType.ITERATIONS)
-    attempt_steps = round(env.schedule.phase_ends()[-1] / float(env.model.opt.timestep))
+    attempt_steps = env.schedule.physics_steps(float(env.model.opt.timestep))
     limit_steps = np.asarray(info.solver_limit_steps)
     assert limit_steps.shape == (WORLDS,) and np.all((0 <= limit_steps) & (limit_steps <= attempt_steps)), limit_steps
     for w in range(WORLDS):
