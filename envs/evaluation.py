@@ -377,17 +377,12 @@ def run(config, progress_bar=True) -> dict:
             summary["timings"] = timings
             summaries.append(summary)
             all_rows += rows
-    wall = time.perf_counter() - t0
-    result = dict(summaries[0]) if len(summaries) == 1 else {"protocol": config.protocol, "settings": summaries}
-    result.update(
-        physics_impl=env.config.physics_impl,  # "auto" resolved: the implementation that ran
-        wall_s=wall,
-        trials=len(all_rows),
-        trials_per_s=len(all_rows) / wall,
-        devices=jax.device_count(),
-        device_kind=jax.devices()[0].device_kind,
-        config=json.loads(config.to_json()),
-    )
+            if is_main and i < len(settings) - 1:
+                # A sweep's finished settings are on disk before the next one starts: a run
+                # stopped by a time limit or a crash keeps them ("complete": false).
+                partial = _result(config, env, summaries, all_rows, time.perf_counter() - t0, complete=False)
+                _write_outputs(config, env, partial, summaries, all_rows, figures=False)
+    result = _result(config, env, summaries, all_rows, time.perf_counter() - t0, complete=True)
     if is_main:
         if clips:
             result["videos"] = write_videos(env, clips, os.path.join(config.workdir, "videos"), tuple(config.video_size))
@@ -395,18 +390,37 @@ def run(config, progress_bar=True) -> dict:
     return result
 
 
-def _write_outputs(config, env, result, summaries, rows):
+def _result(config, env, summaries, rows, wall, complete) -> dict:
+    """summary.json's content: one setting's summary, or a sweep's settings, and the run's
+    facts; ``complete`` is false while a sweep's later settings are still to run."""
+    result = dict(summaries[0]) if len(config.sweep) <= 1 else {"protocol": config.protocol, "settings": summaries}
+    result.update(
+        complete=complete,
+        physics_impl=env.config.physics_impl,  # "auto" resolved: the implementation that ran
+        wall_s=wall,
+        trials=len(rows),
+        trials_per_s=len(rows) / wall,
+        devices=jax.device_count(),
+        device_kind=jax.devices()[0].device_kind,
+        config=json.loads(config.to_json()),
+    )
+    return result
+
+
+def _write_outputs(config, env, result, summaries, rows, figures=True):
+    """trials.jsonl, summary.json and summary.md; with ``figures``, also success.png and
+    grasps.png."""
     w = config.workdir
     with open(os.path.join(w, "trials.jsonl"), "w") as f:
         for r in rows:
             f.write(json.dumps(r, sort_keys=True) + "\n")
     with open(os.path.join(w, "summary.json"), "w") as f:
         json.dump(result, f, indent=1)
-    md = []
+    md = [] if result["complete"] else [f"**Incomplete**: {len(summaries)} of {len(config.sweep)} settings so far.\n"]
     for i, s in enumerate(summaries):
-        title = "Evaluation" if len(summaries) == 1 else f"Setting {i}: {s['setting']}"
+        title = "Evaluation" if len(config.sweep) <= 1 else f"Setting {i}: {s['setting']}"
         md.append(report.markdown(s, title))
-    if len(summaries) > 1:
+    if len(config.sweep) > 1:
         md.append(report.sweep_markdown(summaries))
     t = summaries[-1]["timings"]
     md.append(
@@ -416,6 +430,8 @@ def _write_outputs(config, env, result, summaries, rows):
     )
     with open(os.path.join(w, "summary.md"), "w") as f:
         f.write("\n".join(md) + "\n")
+    if not figures:
+        return
     report.success_plot(summaries[-1], os.path.join(w, "success.png"))
     if int(config.figure_scenes) > 0:
         last = len(summaries) - 1  # the setting ``env`` belongs to

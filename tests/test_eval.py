@@ -210,6 +210,36 @@ def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_r
     assert all(r["reason"] != "blocked" for r in no_stop)
     md = open(os.path.join(tmp_path, "summary.md")).read()
     assert "## Sweep" in md and "schedule.stop=none" in md
+    assert result["complete"] and json.load(open(os.path.join(tmp_path, "summary.json")))["complete"]
+
+
+@pytest.mark.slow
+def test_a_sweep_stopped_midway_keeps_its_finished_settings(paper_run, tmp_path, monkeypatch):
+    """The second setting of three fails (as a time limit or a crash would stop it): the
+    first setting's summary and trials are on disk, marked incomplete."""
+    c, _ = paper_run
+    sweep = tiny_config(tmp_path)
+    sweep.scenes = 1
+    sweep.sweep = ({}, {"schedule": {"stop": "none"}}, {})
+    real = evaluation.evaluate_setting
+
+    def stops_at_the_second(config, setting, index, *args, **kwargs):
+        if index == 1:
+            raise RuntimeError("stopped")
+        return real(config, setting, index, *args, **kwargs)
+
+    monkeypatch.setattr(evaluation, "evaluate_setting", stops_at_the_second)
+    with pytest.raises(RuntimeError, match="stopped"):
+        evaluation.run(sweep, progress_bar=False)
+    summary = json.load(open(os.path.join(tmp_path, "summary.json")))
+    assert summary["complete"] is False
+    assert [s["setting"] for s in summary["settings"]] == [{}]
+    rows = read_trials(tmp_path)
+    assert rows and {r["setting"] for r in rows} == {0}
+    assert rows == [r for r in read_trials(c.workdir) if r["scene"] == 0]
+    assert summary["trials"] == len(rows)
+    assert "Incomplete" in open(os.path.join(tmp_path, "summary.md")).read()
+    assert not os.path.exists(os.path.join(tmp_path, "success.png"))
 
 
 @pytest.mark.slow
