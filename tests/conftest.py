@@ -6,7 +6,8 @@
   quick tier (no MJX physics; each planner method compiled about once).
 * Workers: pytest-xdist distributes by ``xdist_group``; every test without a group gets
   its module's name, so a module's fixtures (compiled once) stay on one worker, and modules
-  that share a session fixture can name one group and one worker.
+  that share a session fixture can name one group and one worker. The longest modules are
+  handed out first (``_LONGEST_FIRST``).
 * One compilation per program per run: the run keeps a persistent compilation cache in a
   fresh temporary folder (deleted at the end), shared by both workers and every subprocess,
   so a program that several modules compile (the planner at the default camera, for each
@@ -66,7 +67,21 @@ def pytest_unconfigure(config):
         shutil.rmtree(os.environ.pop(_CACHE_VARIABLE), ignore_errors=True)
 
 
+# Modules by measured wall time in one run of the suite on 2 cores, longest first (seconds:
+# eval 219, clutter_env 152, grasp_data 139, planner 88, grasp_execution 76, eval_clear 68,
+# real_inputs 54, warp_impl 45-80, training 37, planner_golden 35, ur5 31); the rest follow
+# in collection order. xdist hands a worker the next module while its current one still
+# runs, so a long module queued late keeps one worker busy while the other has nothing
+# left: longest first is the classic remedy. A stale order costs only balance.
+_LONGEST_FIRST = (
+    "test_eval", "test_clutter_env", "test_grasp_data", "test_planner", "test_grasp_execution", "test_eval_clear",
+    "test_real_inputs", "test_warp_impl", "test_training", "test_planner_golden", "test_ur5",
+)
+
+
 def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.module.__name__.rpartition(".")[2], len(rank)))  # stable: a module keeps its order
     if not config.pluginmanager.hasplugin("xdist"):  # -p no:xdist: one process, no groups
         return
     for item in items:
