@@ -44,14 +44,19 @@ BOOTSTRAP_RESAMPLES = 2000
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial rate; (0, 1) when there are no trials."""
+    """95% Wilson score interval of a binomial rate; (0, 1) when there are no trials. The
+    interval always holds the rate: at 0 successes its lower end is exactly 0 and at all
+    successes its upper end exactly 1 (in floats the formula lands a rounding error away,
+    e.g. 0.9999999999999999 for 10 of 10, which put the rate outside its own interval)."""
     if trials <= 0:
         return 0.0, 1.0
     p = successes / trials
     denom = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    lo = 0.0 if successes <= 0 else min(p, max(0.0, centre - half))
+    hi = 1.0 if successes >= trials else max(p, min(1.0, centre + half))
+    return lo, hi
 
 
 def _rate(successes, trials):

@@ -134,3 +134,22 @@ def test_paper_exp1_totals_are_the_mean_of_its_ten_objects():
 
     for m, total in report.PAPER_TOTALS["exp1"].items():
         assert np.mean([report.PAPER_TABLE3[o][m] for o in objects.OBJECT_SETS["exp1"]]) == total
+
+
+def test_wilson_interval_holds_its_rate_and_ends_exactly_at_0_and_1():
+    for n in range(1, 301):
+        for k in range(n + 1):
+            lo, hi = report.wilson_interval(k, n)
+            assert 0.0 <= lo <= k / n <= hi <= 1.0, (k, n, lo, hi)
+        assert report.wilson_interval(0, n)[0] == 0.0 and report.wilson_interval(n, n)[1] == 1.0
+    # The formula's own floats: 10 of 10 computes to 0.9999999999999999 at the top.
+    assert report.wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=5e-4)
+
+
+def test_success_plot_draws_a_method_that_never_failed_and_one_that_never_succeeded(tmp_path):
+    # 10 of 10 and 0 of 69: counts whose interval ends the formula puts a rounding error off.
+    rows = rows_for("idt", [[1]] * 10) + rows_for("pca", [[0]] * 69)
+    summary = report.summarize(rows, "paper", ("apple", "banana"))
+    path = tmp_path / "success.png"
+    report.success_plot(summary, str(path))
+    assert path.stat().st_size > 1000
