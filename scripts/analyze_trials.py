@@ -1,6 +1,6 @@
 """Failure analysis of an evaluation's ``trials.jsonl``: where and why attempts fail.
 
-    python scripts/analyze_trials.py workdirs/eval_paper/trials.jsonl [--objects clamp yellow_duckie]
+    python scripts/analyze_trials.py workdirs/eval_paper [--objects clamp yellow_duckie]   # or its trials.jsonl(.gz)
 
 Prints, per experiment and method: failure reasons (% of counted attempts), what blocked
 descents pressed into, attempts at the solver's iteration limit (MJX-Warp runs), physics
@@ -53,11 +53,16 @@ def solver_limit_line(counted):
 
 
 def obstacle_table(rows, exp, setting=0):
-    """Markdown lines: per obstacle object, pads-on-it counts per method and the ratio to pca."""
-    counted = [r for r in rows if r["counted"] and r["experiment"] == exp and r["setting"] == setting and r.get("pads_free") is False]
+    """Markdown lines: per obstacle object, pads-on-it counts per method (every method of the
+    experiment, 0 where its pads never met that object) and the ratio to pca; one plain
+    line where no attempt's pads met an object."""
+    counted = [r for r in rows if r["counted"] and r["experiment"] == exp and r["setting"] == setting]
     methods = sorted({r["method"] for r in counted})
-    hits = collections.Counter((r["method"], r.get("pads_hit")) for r in counted)
-    names = sorted({o for _, o in hits if o in objects.OBJECTS}, key=lambda o: objects.OBJECTS[o].height_m)
+    blocked = [r for r in counted if r.get("pads_free") is False]
+    if not blocked:
+        return [f"no counted attempt's pads were on an object before the descent ({len(counted)} attempts)"]
+    hits = collections.Counter((r["method"], r.get("pads_hit")) for r in blocked)
+    names = sorted({o for _, o in hits if o in objects.OBJECTS}, key=lambda o: (objects.OBJECTS[o].height_m, o))  # by height, ties by name
     others = [m for m in methods if m != "pca"]
     lines = [f"| obstacle (height mm) | {' | '.join(methods)} | {' | '.join(m + '/pca' for m in others)} |",
              "|---|" + "---|" * (len(methods) + len(others))]
@@ -71,9 +76,14 @@ def obstacle_table(rows, exp, setting=0):
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("trials")
+    p.add_argument("trials", help="an evaluation's trials.jsonl (or .jsonl.gz), or its workdir")
     p.add_argument("--objects", nargs="*", default=["clamp", "yellow_duckie", "spoon", "banana", "dumbbell"])
     a = p.parse_args()
+    if os.path.isdir(a.trials):
+        found = [os.path.join(a.trials, n) for n in ("trials.jsonl", "trials.jsonl.gz") if os.path.exists(os.path.join(a.trials, n))]
+        if not found:
+            p.error(f"{a.trials} holds no trials.jsonl or trials.jsonl.gz")
+        a.trials = found[0]
     opener = gzip.open if a.trials.endswith(".gz") else open  # bench/results keeps them gzipped
     with opener(a.trials, "rt") as f:
         rows = [json.loads(line) for line in f]

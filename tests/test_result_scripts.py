@@ -60,6 +60,15 @@ def test_obstacle_table_counts_pad_hits_per_method_against_pca():
     assert list(body) == ["board_eraser (35) *", "sprite_can (122)"]
     assert body["board_eraser (35) *"].endswith("| 2 | 1 | 2.00 |")
     assert body["sprite_can (122)"].endswith("| 1 | 4 | 0.25 |")
+    # maf's pads never met an object: its column is there, all zeros.
+    rows += [row(0, "maf", s, True) for s in range(3)]
+    lines = analyze.obstacle_table(rows, "exp2", setting=0)
+    assert lines[0] == "| obstacle (height mm) | idt | maf | pca | idt/pca | maf/pca |"
+    assert lines[-1].endswith("| 1 | 0 | 4 | 0.25 | 0.00 |")
+    # Nothing blocked: one line, not an empty table.
+    free = [row(0, "idt", s, True) for s in range(3)] + [row(0, "pca", s, True) for s in range(3)]
+    assert analyze.obstacle_table(free, "exp2", setting=0) == [
+        "no counted attempt's pads were on an object before the descent (6 attempts)"]
 
 
 def test_solver_limit_line_only_for_trials_that_carry_the_count():
