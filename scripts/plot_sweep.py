@@ -28,6 +28,8 @@ def points(paths, key):
     for path in paths:
         with open(os.path.join(path, "summary.json")) as f:
             summary = json.load(f)
+        if summary.get("complete") is False:  # a sweep stopped midway: its later settings are missing
+            print(f"{path}: incomplete sweep, {len(summary.get('settings', []))} settings written", file=sys.stderr)
         for setting in summary.get("settings", [summary]):
             flat = report._flat(setting.get("setting", {}))
             if key not in flat:

@@ -102,6 +102,16 @@ def test_plot_sweep_orders_settings_by_the_swept_value(tmp_path):
     assert os.path.getsize(tmp_path / "d.png") > 1000
 
 
+def test_plot_sweep_says_when_a_sweep_stopped_midway(tmp_path, capsys):
+    entry = {"success_rate": 0.5, "successes": 5, "trials": 10, "ci95": [0.2, 0.8], "ci95_scenes": [0.2, 0.8]}
+    os.makedirs(tmp_path / "a")
+    with open(tmp_path / "a" / "summary.json", "w") as f:
+        json.dump({"protocol": "paper", "complete": False,
+                   "settings": [{"setting": {"gap_m": [0.002, 0.008]}, "experiments": {"exp1": {"idt": entry}}}]}, f)
+    assert len(script("plot_sweep").points([str(tmp_path / "a")], "gap_m")) == 1
+    assert "incomplete sweep, 1 settings written" in capsys.readouterr().err
+
+
 def test_match_trials_pairs_attempts_within_the_scenes_both_runs_hold():
     def attempt(scene, t, reason="ok", obj="apple"):
         r = row(0, "idt", scene, reason == "ok", obj=obj)
