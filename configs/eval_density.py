@@ -1,7 +1,8 @@
 """Table 3's protocol over five scene densities (``gap_m`` levels, docs/results.md,
 "Density"): the gap range is data passed to the compiled program, so every level shares
 one compilation (the program of ``eval_paper.py``). Name a subset of the levels (indices
-into ``LEVELS_MM``) after a colon to split the sweep over several calls:
+into ``LEVELS_MM``) after a colon to split the sweep over several calls (a run stopped by a
+time limit keeps the levels it finished: ``summary.json`` says ``"complete": false``):
 
     python eval.py --config configs/eval_density.py                  # all five levels
     python eval.py --config=configs/eval_density.py:0,1,2            # levels 0-2 only
