@@ -150,7 +150,9 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
     they carry the solver's iteration count (MJX-Warp), ``solver_limit``: how many attempts
     had a physics step end at the iteration limit, and those attempts' success rate.
     ``paired[exp]["a-b"]`` (the first method against each other one) is the difference of
-    the success rates on the scenes both ran, with a paired scene bootstrap ``ci95``.
+    the success rates on the scenes both ran, with a paired scene bootstrap ``ci95``. A
+    method without counted attempts has ``macro_success_rate`` and ``ci95_scenes`` None, and
+    a pair without a shared scene ``difference`` and ``ci95`` None (no figure, not 0).
     ``clear`` adds ``percent_cleared`` (objects removed / objects placed) and
     ``attempts_per_cleared`` (counted attempts / objects removed), each with a scene
     bootstrap interval (:func:`_clearing`).
@@ -165,7 +167,8 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             good = _counted(rs)
             entry = _rate(sum(r["success"] for r in good), len(good))
             scenes = sorted({r["scene"] for r in good})
-            entry["ci95_scenes"] = scene_bootstrap_interval(_per_scene(good, scenes))
+            # No counted attempt: no rate to put an interval or a mean around (None, shown "-").
+            entry["ci95_scenes"] = scene_bootstrap_interval(_per_scene(good, scenes)) if good else None
             per_object = OrderedDict()
             for name in object_names:
                 of = [r for r in good if r["object"] == name]
@@ -174,7 +177,7 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
                     per_object[name].update(_pads_free(of))
             entry["per_object"] = per_object
             entry["macro_success_rate"] = (
-                float(np.mean([e["success_rate"] for e in per_object.values()])) if per_object else 0.0
+                float(np.mean([e["success_rate"] for e in per_object.values()])) if per_object else None
             )
             entry["reasons"] = dict(sorted(Counter(r["reason"] for r in good).items()))
             blocked = [r for r in good if r["reason"] == "blocked"]
@@ -283,10 +286,10 @@ def paired_differences(by_method: dict) -> dict:
         good_a, good_b = _counted(by_method[a]), _counted(by_method[b])
         scenes = sorted({r["scene"] for r in good_a} & {r["scene"] for r in good_b})
         arrays = _per_scene(good_a, scenes) + _per_scene(good_b, scenes)
-        diff = float(_ratio_of_sums(*arrays)) if scenes else 0.0
+        # No scene both attempted: nothing to compare (None, shown "-"), not a difference of 0.
         out[f"{a}-{b}"] = {
-            "difference": diff,
-            "ci95": scene_bootstrap_interval(arrays) if scenes else [0.0, 0.0],
+            "difference": float(_ratio_of_sums(*arrays)) if scenes else None,
+            "ci95": scene_bootstrap_interval(arrays) if scenes else None,
             "scenes": len(scenes),
         }
     return out
@@ -328,10 +331,12 @@ def markdown(summary: dict, title: str = "") -> str:
             lines.append(row)
         total = "| **total** | " + " | ".join(f"**{_cell(by_method[m])}**" for m in methods) + " |"
         macro = "| macro (mean of objects) | " + " | ".join(
-            f"{100 * by_method[m]['macro_success_rate']:.1f}" for m in methods
+            "-" if by_method[m]["macro_success_rate"] is None else f"{100 * by_method[m]['macro_success_rate']:.1f}"
+            for m in methods
         ) + " |"
         scenes = "| scene-clustered 95% | " + " | ".join(
-            "[{:.1f}, {:.1f}]".format(*(100 * x for x in by_method[m]["ci95_scenes"])) for m in methods
+            "-" if by_method[m]["ci95_scenes"] is None else "[{:.1f}, {:.1f}]".format(*(100 * x for x in by_method[m]["ci95_scenes"]))
+            for m in methods
         ) + " |"
         paper = PAPER_TOTALS.get(exp)
         if paper_col:
@@ -362,6 +367,9 @@ def markdown(summary: dict, title: str = "") -> str:
         if pairs:
             lines += ["| paired difference | points | 95% (paired scene bootstrap) | scenes |", "|---|---|---|---|"]
             for name, p in pairs.items():
+                if p["difference"] is None:
+                    lines.append(f"| {name} | - | - | 0 |")
+                    continue
                 lo, hi = p["ci95"]
                 lines.append(f"| {name} | {100 * p['difference']:+.1f} | [{100 * lo:+.1f}, {100 * hi:+.1f}] | {p['scenes']} |")
             lines.append("")

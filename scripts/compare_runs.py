@@ -45,7 +45,7 @@ def table(runs, exp):
     lines = [f"## {exp}", "", head, "|---|" + "---|" * (len(runs) + 1)]
 
     def cell(entries):
-        return " / ".join(f"{100 * e['success_rate']:.1f}" if e else "-" for e in entries)
+        return " / ".join(f"{100 * e['success_rate']:.1f}" if e and e["trials"] else "-" for e in entries)
 
     objects = []
     for _, s in runs:
@@ -61,13 +61,14 @@ def table(runs, exp):
     macro = []
     for _, s in runs:
         es = [s["experiments"].get(exp, {}).get(m) for m in methods]
-        macro.append(" / ".join(f"{100 * e['macro_success_rate']:.1f}" if e and "macro_success_rate" in e else "-" for e in es))
+        macro.append(" / ".join(f"{100 * e['macro_success_rate']:.1f}" if e and e.get("macro_success_rate") is not None else "-" for e in es))
     lines.append("| macro | " + " | ".join(macro) + " | |")
     pairs = []
     for _, s in runs:
         p = s.get("paired", {}).get(exp, {})
         pairs.append(", ".join(
-            f"{k} {100 * v['difference']:+.1f} [{100 * v['ci95'][0]:+.1f}, {100 * v['ci95'][1]:+.1f}]" for k, v in p.items()
+            f"{k} -" if v["difference"] is None else f"{k} {100 * v['difference']:+.1f} [{100 * v['ci95'][0]:+.1f}, {100 * v['ci95'][1]:+.1f}]"
+            for k, v in p.items()
         ) or "-")
     lines.append("| paired | " + " | ".join(pairs) + " | |")
     return "\n".join(lines + [""])

@@ -69,8 +69,8 @@ def plot(pts, xlabel, path):
             xs, ys, lo, hi = [], [], [], []
             for x, _, s in pts:
                 e = s["experiments"].get(exp, {}).get(m)
-                if e:
-                    ci = e.get("ci95_scenes", e["ci95"])
+                if e and e["trials"]:  # a setting where the method counted no attempt has no point
+                    ci = e.get("ci95_scenes") or e["ci95"]
                     xs.append(x), ys.append(100 * e["success_rate"]), lo.append(100 * ci[0]), hi.append(100 * ci[1])
             ax.plot(xs, ys, marker="o", label=m)
             ax.fill_between(xs, lo, hi, alpha=0.2)

@@ -153,3 +153,18 @@ def test_success_plot_draws_a_method_that_never_failed_and_one_that_never_succee
     path = tmp_path / "success.png"
     report.success_plot(summary, str(path))
     assert path.stat().st_size > 1000
+
+
+def test_a_method_without_counted_attempts_reports_no_figures_not_zeros():
+    """pca attempted nothing that counted (e.g. every scene's placement failed for it): its
+    mean, its scene interval and its paired difference are missing, shown "-", never 0."""
+    rows = rows_for("idt", [[1, 0]] * 3) + [dict(r, counted=False) for r in rows_for("pca", [[0, 0]] * 3)]
+    summary = report.summarize(rows, "paper", ("apple", "banana"))
+    pca = summary["experiments"]["exp2"]["pca"]
+    assert pca["trials"] == 0 and pca["macro_success_rate"] is None and pca["ci95_scenes"] is None
+    pair = summary["paired"]["exp2"]["idt-pca"]
+    assert pair == {"difference": None, "ci95": None, "scenes": 0}
+    md = report.markdown(summary)
+    assert "| macro (mean of objects) | 50.0 | - |" in md
+    assert "| scene-clustered 95% | [50.0, 50.0] | - |" in md
+    assert "| idt-pca | - | - | 0 |" in md

@@ -128,3 +128,14 @@ def test_match_trials_pairs_attempts_within_the_scenes_both_runs_hold():
     rows[0] = attempt(0, 0, obj="plum")
     table = script("match_trials").agreement_table(rows, reference)
     assert "| exp2 | idt | 4 | 2 (50.0%) | 1 of 2 | 1 | 0: 0, 1: 1 |" in table, table
+
+
+def test_compare_runs_shows_a_method_without_counted_attempts_as_missing(tmp_path):
+    rows = [row(0, "idt", s, s < 1) for s in range(2)] + [dict(row(0, "pca", s, False), counted=False) for s in range(2)]
+    write_run(tmp_path / "a", rows)
+    compare = script("compare_runs")
+    lines = compare.table(compare.load(str(tmp_path / "a")), "exp2").splitlines()
+    body = {line.split(" |")[0].lstrip("| "): line for line in lines if line.startswith("| ")}
+    assert body["**total**"].startswith("| **total** | 50.0 / - |")
+    assert body["macro"].startswith("| macro | 50.0 / - |")
+    assert body["paired"].startswith("| paired | idt-pca - |")
