@@ -80,13 +80,13 @@ def main():
     p.add_argument("--objects", nargs="*", default=["clamp", "yellow_duckie", "spoon", "banana", "dumbbell"])
     a = p.parse_args()
     if os.path.isdir(a.trials):
-        found = [os.path.join(a.trials, n) for n in ("trials.jsonl", "trials.jsonl.gz") if os.path.exists(os.path.join(a.trials, n))]
-        if not found:
+        rows = report.read_trials(a.trials)
+        if rows is None:
             p.error(f"{a.trials} holds no trials.jsonl or trials.jsonl.gz")
-        a.trials = found[0]
-    opener = gzip.open if a.trials.endswith(".gz") else open  # bench/results keeps them gzipped
-    with opener(a.trials, "rt") as f:
-        rows = [json.loads(line) for line in f]
+    else:
+        opener = gzip.open if a.trials.endswith(".gz") else open  # bench/results keeps them gzipped
+        with opener(a.trials, "rt") as f:
+            rows = [json.loads(line) for line in f]
     groups = collections.defaultdict(list)
     for r in rows:
         groups[(r["setting"], r["experiment"], r["method"])].append(r)
