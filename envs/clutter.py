@@ -124,11 +124,14 @@ def default_config() -> ml_collections.ConfigDict:
     # Warp pools the contacts of all worlds of a vmapped call in one list, so it must know
     # how many worlds each call vmaps over (warp_worlds) and how many contacts a world may
     # have (warp_contacts_per_world: contacts beyond the pool are dropped); warp_njmax caps
-    # the constraint rows of a world (the JAX model has 201).
+    # the constraint rows of a world, and a row past it drops its contact. 0 (the default):
+    # room for warp_contacts_per_world contacts at the model's largest contact
+    # dimensionality plus its joint-limit and equality rows (scene.max_constraint_rows: 585
+    # for the default physics, where MJX's JAX implementation has 489 rows for its 96 contacts).
     c.physics_impl = "auto"
     c.warp_worlds = 0
     c.warp_contacts_per_world = 96
-    c.warp_njmax = 256
+    c.warp_njmax = 0
     c.schedule = ml_collections.ConfigDict(dataclasses.asdict(ge.GraspSchedule()))
     return c
 
@@ -239,9 +242,11 @@ class ClutterEnv:
         self._object_body = jnp.asarray(self.handles.object_body)
         # Each object's weight (N), for holding a parked slot up.
         self._weights = self._shapes["body_mass"] * float(np.linalg.norm(self.model.opt.gravity))
+        # Constraint rows a world may have on MJX-Warp (make_data's njmax).
+        self.warp_njmax = int(c.warp_njmax) or scene.max_constraint_rows(self.model, int(c.warp_contacts_per_world))
         if c.physics_impl == "warp":
             naconmax = int(c.warp_worlds) * int(c.warp_contacts_per_world)
-            d0 = mjx.make_data(self.model, impl="warp", naconmax=naconmax, njmax=int(c.warp_njmax))
+            d0 = mjx.make_data(self.model, impl="warp", naconmax=naconmax, njmax=self.warp_njmax)
         else:
             d0 = mjx.make_data(self.mx)
         d0 = ge.place_arm(d0, self.handles, self.q_home, gripper.STROKE_M / 2)
@@ -303,6 +308,8 @@ class ClutterEnv:
                 "physics_impl='warp' needs warp_worlds >= 1 (the number of worlds each vmapped call "
                 "holds: it sizes the contact pool they share) and warp_contacts_per_world >= 1"
             )
+        if isinstance(c.warp_njmax, bool) or not float(c.warp_njmax).is_integer() or int(c.warp_njmax) < 0:
+            raise ValueError(f"warp_njmax must be an integer >= 0 (0: sized from warp_contacts_per_world), got {c.warp_njmax!r}")
 
     def planner_config(self, **overrides) -> planner_lib.PlannerConfig:
         """The planner's configuration for this env's camera.

@@ -159,6 +159,27 @@ def without_solver_limit_warning(mx):
     return mx.replace(opt=mx.opt.replace(_impl=options.replace(warn_overflow=quiet)))
 
 
+def max_constraint_rows(model: mujoco.MjModel, contacts: int) -> int:
+    """The most constraint rows a world of ``model`` can have with ``contacts`` contacts:
+    each contact at the model's largest contact dimensionality under its friction cone
+    (a pyramidal cone gives 2 (condim - 1) rows, an elliptic one condim; a frictionless
+    contact 1), plus one row for every limited joint and tendon, every DOF and tendon with
+    friction loss, and every equality constraint's rows (connect 3, weld 6, others 1).
+
+    MJX-Warp sizes its constraint arrays with this (``njmax``): rows past the cap are
+    dropped, and so is the contact they belong to, while the contact pool still holds it."""
+    condims = [int(c) for c in model.geom_condim] + [int(c) for c in model.pair_dim]
+    pyramidal = int(model.opt.cone) == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    rows_per_contact = max(1 if c == 1 else (2 * (c - 1) if pyramidal else c) for c in condims)
+    eq_rows = {int(mujoco.mjtEq.mjEQ_CONNECT): 3, int(mujoco.mjtEq.mjEQ_WELD): 6}
+    other = (
+        int(np.sum(model.jnt_limited)) + int(np.sum(model.tendon_limited))
+        + int(np.sum(model.dof_frictionloss > 0)) + int(np.sum(model.tendon_frictionloss > 0))
+        + sum(eq_rows.get(int(t), 1) for t in model.eq_type)
+    )
+    return int(contacts) * rows_per_contact + other
+
+
 def parking_position(i: int) -> tuple:
     return (PARKING_ORIGIN[0] + PARKING_STEP_M * i, PARKING_ORIGIN[1], PARKING_HEIGHT_M)
 
