@@ -158,7 +158,7 @@ def overflow_shares(states):
     from mujoco.mjx.third_party import mujoco_warp  # Warp's flags; only reached on a Warp model
 
     bits = np.asarray(overflow)
-    kinds = ("NEFC", "BROADPHASE", "NARROWPHASE", "BADQACC")
+    kinds = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "BADQACC")
     return {k.lower(): float(np.mean(bits & int(getattr(mujoco_warp.OverflowType, k)) != 0)) for k in kinds}
 
 
