@@ -19,9 +19,8 @@ attempts/s = steps/s / physics steps per attempt.
         --variant it15 physics.iterations=15 --variant it20 physics.iterations=20
 
 Each row also gives its success rate; on MJX-Warp the share of the attempts' physics steps
-whose solver stopped at its iteration limit (MJX's JAX solver does not report it) and the
-share of worlds whose physics overflowed a pool (constraint rows past ``njmax``, contacts);
-and for every variant row the share of attempts that ended for the same reason as in the
+whose solver stopped at its iteration limit (MJX's JAX solver does not report it); and for
+every variant row the share of attempts that ended for the same reason as in the
 base row (an attempt-only row on the base row's settled scenes and grasps; a full row on
 the same scenes settled by its own physics, e.g. ``--variant nj256 warp_njmax=256``, which
 must be a full row: the constraint arrays belong to the settled state).
@@ -147,34 +146,16 @@ def compile_row(fns, n, attempt_only=False):
     return [c for c, _ in out], dict(zip(("reset", "observe", "plan", "attempt"), (t for _, t in out)))
 
 
-def overflow_shares(states):
-    """MJX-Warp: {overflow kind: share of worlds whose physics overflowed that way} since the
-    worlds were made (Warp keeps a per-world bitmask and never clears it; ``nefc``: constraint
-    rows past ``njmax``, dropped with their contacts). None on MJX's JAX implementation
-    (fixed sizes, nothing overflows)."""
-    overflow = getattr(states.data._impl, "overflow", None)
-    if overflow is None:
-        return None
-    from mujoco.mjx.third_party import mujoco_warp  # Warp's flags; only reached on a Warp model
-
-    bits = np.asarray(overflow)
-    kinds = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "BADQACC")
-    return {k.lower(): float(np.mean(bits & int(getattr(mujoco_warp.OverflowType, k)) != 0)) for k in kinds}
-
-
-def outcomes(info, attempt_steps, base_reasons=None, states=None):
+def outcomes(info, attempt_steps, base_reasons=None):
     """A row's grasp outcomes: success rate; the share of the attempts' physics steps that
     ended with the solver at its iteration limit (MJX-Warp; None where not measured); and,
     for a row run on the base row's scenes and grasps, the share of attempts that ended for
-    the same reason as there (how much the variant changes outcomes, not just cost); with
-    ``states`` (after the attempts), :func:`overflow_shares`."""
+    the same reason as there (how much the variant changes outcomes, not just cost)."""
     limit_steps = np.asarray(info.solver_limit_steps)
     out = dict(
         success_rate=float(np.mean(np.asarray(info.success))),
         solver_limit_step_share=float(np.mean(limit_steps) / attempt_steps) if np.all(limit_steps >= 0) else None,
     )
-    if states is not None:
-        out["overflow_world_share"] = overflow_shares(states)
     if base_reasons is not None:
         out["same_reason_as_base"] = float(np.mean(np.asarray(info.reason) == base_reasons))
     return out
@@ -182,8 +163,8 @@ def outcomes(info, attempt_steps, base_reasons=None, states=None):
 
 def time_attempt_row(programs, n, states, grasps, base_reasons, attempt_steps):
     """An attempt-only row: the attempt program on another row's states and grasps."""
-    t_att, (after, info) = timed(programs[3], states, grasps, repeats=1)
-    return dict(worlds=n, attempts_per_s=n / t_att, **outcomes(info, attempt_steps, base_reasons, after))
+    t_att, (_, info) = timed(programs[3], states, grasps, repeats=1)
+    return dict(worlds=n, attempts_per_s=n / t_att, **outcomes(info, attempt_steps, base_reasons))
 
 
 def time_row(env, programs, n, attempt_steps, base_reasons=None):
@@ -192,7 +173,7 @@ def time_row(env, programs, n, attempt_steps, base_reasons=None):
     t_reset, states = timed(reset, keys, repeats=1)
     t_obs, (depth, seg) = timed(observe, states)
     t_plan, grasps = timed(plan, depth, seg)
-    t_att, (after, info) = timed(attempt, states, grasps, repeats=1)
+    t_att, (_, info) = timed(attempt, states, grasps, repeats=1)
     cycle = t_obs + t_plan + t_att
     return states, np.asarray(info.reason), dict(
         worlds=n,
@@ -202,7 +183,7 @@ def time_row(env, programs, n, attempt_steps, base_reasons=None):
         attempts_per_s=n / t_att,
         cycles_per_s=n / cycle,
         share=dict(rays=t_obs / cycle, planning=t_plan / cycle, physics=t_att / cycle),
-        **outcomes(info, attempt_steps, base_reasons, after),
+        **outcomes(info, attempt_steps, base_reasons),
         valid_grasps=float(np.mean(np.asarray(grasps.valid))),
         placement_ok=float(np.mean(np.asarray(states.placement_ok))),
     )
@@ -281,8 +262,8 @@ def main():
                                cores=cores, rows=rows), f, indent=1)
     print(f"{a.width}x{a.height} images; C MuJoCo attempts/s = its steps/s / the row's physics steps per attempt")
     print("| variant | worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C "
-          "| cycle: rays / plan / physics | success | solver at limit | worlds past njmax | same reason as base |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|")
+          "| cycle: rays / plan / physics | success | solver at limit | same reason as base |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|")
     share = lambda x: "-" if x is None else f"{100 * x:.2f}%"
     for r in rows:
         s = r.get("share")  # None: an attempt-only row
@@ -291,8 +272,7 @@ def main():
         print(
             f"| {r['variant']} | {r['worlds']} | {' | '.join(rates)} | {r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | "
             f"{r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | {cycle} | {r['success_rate']:.3f} | "
-            f"{share(r['solver_limit_step_share'])} | {share((r.get('overflow_world_share') or {}).get('nefc'))} | "
-            f"{share(r.get('same_reason_as_base'))} |"
+            f"{share(r['solver_limit_step_share'])} | {share(r.get('same_reason_as_base'))} |"
         )
 
 

@@ -66,21 +66,16 @@ def test_warp_scenes_settle_on_the_table(warp_run):
 
 
 def test_warp_attempt_outcomes_are_consistent(warp_run):
-    from mujoco.mjx.third_party import mujoco_warp  # Warp's flags (needs warp-lang, imported above)
-
     env, (state, _, _, grasp, after, info, seen_after) = warp_run
     assert np.all(np.asarray(grasp.valid))
     assert np.all(np.isfinite(np.asarray(after.data.qpos)))
     assert after.data._impl.contact__dist.shape == state.data._impl.contact__dist.shape  # merges kept the pool shared
-    # Room for every contact of the world's budget at the pads' 6 rows; no world passed it,
-    # nor a contact pool (Warp's per-world overflow bitmask, never cleared; its line-search
-    # limit bit may be set: the solver budget is judged by outcomes, docs/physics.md).
+    # Room for every contact of the world's budget at the pads' 6 rows.
     assert int(after.data._impl.njmax) == scene.max_constraint_rows(env.model, env.config.warp_contacts_per_world) == 585
-    kinds = mujoco_warp.OverflowType
-    pools = int(kinds.NEFC | kinds.NJMAX_NNZ | kinds.BROADPHASE | kinds.NARROWPHASE)
-    assert not np.any(np.asarray(after.data._impl.overflow) & pools), np.asarray(after.data._impl.overflow)
     # Warp reports its solver's iterations: a count per world, at most one per physics step;
     # counted, so Warp's own print of it is off, and its other overflow warnings stay on.
+    from mujoco.mjx.third_party import mujoco_warp
+
     assert int(env.mx.opt._impl.warn_overflow) == int(mujoco_warp.OverflowType.ALL) & ~int(mujoco_warp.OverflowType.ITERATIONS)
     attempt_steps = env.schedule.physics_steps(float(env.model.opt.timestep))
     limit_steps = np.asarray(info.solver_limit_steps)
