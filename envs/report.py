@@ -224,14 +224,19 @@ def _clearing(all_scenes: dict, good) -> dict:
     return out
 
 
+def read_trials_file(path: str) -> list[dict]:
+    """The trial rows of one ``trials.jsonl`` file, gzipped where its name ends in ``.gz``."""
+    with (gzip.open if path.endswith(".gz") else open)(path, "rt") as f:
+        return [json.loads(line) for line in f]
+
+
 def read_trials(workdir: str) -> list[dict] | None:
     """An evaluation workdir's trial rows: ``trials.jsonl``, or ``trials.jsonl.gz`` (as
     ``bench/results`` keeps them); None where the run kept neither."""
-    for name, opener in (("trials.jsonl", open), ("trials.jsonl.gz", gzip.open)):
+    for name in ("trials.jsonl", "trials.jsonl.gz"):
         path = os.path.join(workdir, name)
         if os.path.exists(path):
-            with opener(path, "rt") as f:
-                return [json.loads(line) for line in f]
+            return read_trials_file(path)
     return None
 
 

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import gzip
-import json
 
 import os
 import sys
@@ -84,9 +82,7 @@ def main():
         if rows is None:
             p.error(f"{a.trials} holds no trials.jsonl or trials.jsonl.gz")
     else:
-        opener = gzip.open if a.trials.endswith(".gz") else open  # bench/results keeps them gzipped
-        with opener(a.trials, "rt") as f:
-            rows = [json.loads(line) for line in f]
+        rows = report.read_trials_file(a.trials)
     groups = collections.defaultdict(list)
     for r in rows:
         groups[(r["setting"], r["experiment"], r["method"])].append(r)
