@@ -237,7 +237,7 @@ def main():
         env, _, steps, attempt_steps, overrides = built[name]
         if attempt_only(name):
             states = base_inputs[n][0]
-            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n], attempt_steps)
+            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n], base_reasons[n], attempt_steps)
         else:
             # A full variant row draws the base row's scenes (the same keys) and settles them with its own physics.
             states, reasons, row = time_row(env, programs[(name, n)][0], n, attempt_steps, base_reasons.get(n))
@@ -245,7 +245,7 @@ def main():
                 base_reasons[n] = reasons
             if a.variants_attempt_only:  # the variants' attempts start from these scenes and grasps
                 _, observe, plan, _ = programs[(name, n)][0]
-                base_inputs[n] = (states, plan(*observe(states)), reasons)
+                base_inputs[n] = (states, plan(*observe(states)))
         if name not in c_rates:  # the variant's own physics, same scene
             c_rates[name] = c_mujoco_steps_per_s(env, states)
             print(f"device: {device}; {name}: C MuJoCo {c_rates[name][0]:,.0f} steps/s on {c_rates[name][1]} cores", flush=True)

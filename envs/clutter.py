@@ -308,7 +308,7 @@ class ClutterEnv:
                 "physics_impl='warp' needs warp_worlds >= 1 (the number of worlds each vmapped call "
                 "holds: it sizes the contact pool they share) and warp_contacts_per_world >= 1"
             )
-        if isinstance(c.warp_njmax, bool) or not float(c.warp_njmax).is_integer() or int(c.warp_njmax) < 0:
+        if integer("warp_njmax") < 0:
             raise ValueError(f"warp_njmax must be an integer >= 0 (0: sized from warp_contacts_per_world), got {c.warp_njmax!r}")
 
     def planner_config(self, **overrides) -> planner_lib.PlannerConfig:
