@@ -19,6 +19,14 @@
 * XLA's fast-compile preset (``--xla_cpu_opt_preset``) for every test process: the
   grasp-execution program compiled with ~9% less CPU time (four paired compiles), ran as
   fast and ended in bit-identical states. Compiling is most of the suite's time on a CPU.
+* jemalloc for the workers and subprocesses, where the system has it (Debian's
+  ``libjemalloc2``; ``.ci/run`` installs it): XLA's compiler allocates and frees millions of
+  small objects, and with jemalloc preloaded a test module that compiles MJX physics took
+  ~12% less wall and CPU time than with glibc's malloc (three pairs of
+  ``tests/test_grasp_execution.py`` alone: 118-119 s against 132-147 s; tcmalloc 123-134 s;
+  jemalloc's transparent huge pages no better). The allocator changes no result. The
+  controller process, which only collects, keeps the allocator it started with; xdist starts
+  the workers after this file has run, so they inherit the variable.
 * Physics kept as calls: ``IDT_JAX_SHARED_PHYSICS=1`` makes the env's physics a nested
   jit (``envs.scene.step`` and ``forward``), and programs built with ``envs.scene.jit`` keep
   their calls (XLA's call inliner off for them alone) and are compiled at LLVM -O0
@@ -29,8 +37,10 @@
   round differently (see ``envs/scene.py``).
 """
 
+import ctypes.util
 import os
 import shutil
+import sys
 import tempfile
 
 # Before envs is imported (it reads the variable); subprocesses inherit it.
@@ -40,6 +50,11 @@ os.environ["IDT_JAX_SHARED_PHYSICS"] = "1"
 _FAST_COMPILE = "--xla_cpu_opt_preset=CPU_OPT_PRESET_FAST_COMPILE"
 if _FAST_COMPILE not in os.environ.get("XLA_FLAGS", "").split():
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
+
+# Before xdist starts the workers; the variable reaches every process started after this.
+_JEMALLOC = ctypes.util.find_library("jemalloc") if sys.platform == "linux" else None  # a soname: ld.so finds it
+if _JEMALLOC and _JEMALLOC not in os.environ.get("LD_PRELOAD", "").split(":"):
+    os.environ["LD_PRELOAD"] = ":".join(p for p in (os.environ.get("LD_PRELOAD", ""), _JEMALLOC) if p)
 
 import pytest  # noqa: E402
 
