@@ -147,14 +147,16 @@ def compile_row(fns, n, attempt_only=False):
 
 
 def outcomes(info, attempt_steps, base_reasons=None):
-    """A row's grasp outcomes: success rate; the share of the attempts' physics steps that
-    ended with the solver at its iteration limit (MJX-Warp; None where not measured); and,
+    """A row's grasp outcomes: success rate; the shares of the attempts' physics steps that
+    ended with the solver at its iteration limit and that dropped contacts or constraint rows
+    past Warp's caps (MJX-Warp; None where not measured); and,
     for a row run on the base row's scenes and grasps, the share of attempts that ended for
     the same reason as there (how much the variant changes outcomes, not just cost)."""
-    limit_steps = np.asarray(info.solver_limit_steps)
+    step_share = lambda steps: float(np.mean(steps) / attempt_steps) if np.all(steps >= 0) else None
     out = dict(
         success_rate=float(np.mean(np.asarray(info.success))),
-        solver_limit_step_share=float(np.mean(limit_steps) / attempt_steps) if np.all(limit_steps >= 0) else None,
+        solver_limit_step_share=step_share(np.asarray(info.solver_limit_steps)),
+        overflow_step_share=step_share(np.asarray(info.overflow_steps)),
     )
     if base_reasons is not None:
         out["same_reason_as_base"] = float(np.mean(np.asarray(info.reason) == base_reasons))
@@ -262,8 +264,8 @@ def main():
                                cores=cores, rows=rows), f, indent=1)
     print(f"{a.width}x{a.height} images; C MuJoCo attempts/s = its steps/s / the row's physics steps per attempt")
     print("| variant | worlds | resets/s | images/s | idt plans/s | attempts/s | C MuJoCo attempts/s | MJX / C "
-          "| cycle: rays / plan / physics | success | solver at limit | same reason as base |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|")
+          "| cycle: rays / plan / physics | success | solver at limit | contacts or rows dropped | same reason as base |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|")
     share = lambda x: "-" if x is None else f"{100 * x:.2f}%"
     for r in rows:
         s = r.get("share")  # None: an attempt-only row
@@ -272,7 +274,7 @@ def main():
         print(
             f"| {r['variant']} | {r['worlds']} | {' | '.join(rates)} | {r['attempts_per_s']:,.0f} | {r['c_mujoco_attempts_per_s']:,.0f} | "
             f"{r['attempts_per_s'] / r['c_mujoco_attempts_per_s']:.2f}x | {cycle} | {r['success_rate']:.3f} | "
-            f"{share(r['solver_limit_step_share'])} | {share(r.get('same_reason_as_base'))} |"
+            f"{share(r['solver_limit_step_share'])} | {share(r.get('overflow_step_share'))} | {share(r.get('same_reason_as_base'))} |"
         )
 
 

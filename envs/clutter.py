@@ -161,9 +161,11 @@ class StepInfo:
     pads_free: jax.Array
     pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
     # Physics steps of the attempt that ended with the constraint solver at its iteration
-    # limit (MJX-Warp; -1 on MJX's JAX implementation, which does not report it; 0 when no
+    # limit, and those that dropped contacts or constraint rows past MJX-Warp's caps
+    # (MJX-Warp; -1 on MJX's JAX implementation, which does not report them; 0 when no
     # attempt ran).
     solver_limit_steps: jax.Array
+    overflow_steps: jax.Array
     # ``execute_grasp(..., record=True)`` only: (n_control, nq) qpos after each control step
     # of the attempt (the arm's motion before it goes home; for videos).
     qpos_trace: jax.Array | tuple = ()
@@ -628,6 +630,7 @@ class ClutterEnv:
             pads_free=pads_free,
             pads_hit=pads_hit,
             solver_limit_steps=jnp.where(attempted | (info.solver_limit_steps < 0), info.solver_limit_steps, 0),
+            overflow_steps=jnp.where(attempted | (info.overflow_steps < 0), info.overflow_steps, 0),
             qpos_trace=info.trace if record else (),
         )
         return new_state, step_info

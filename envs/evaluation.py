@@ -224,6 +224,9 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     # Physics steps whose solver stopped at its iteration limit (MJX-Warp; None
                     # on MJX's JAX implementation, which does not report it).
                     solver_limit_steps=int(a.solver_limit_steps[s, t]) if commanded and a.solver_limit_steps[s, t] >= 0 else None,
+                    # Physics steps that dropped contacts or constraint rows past MJX-Warp's
+                    # caps (None on MJX's JAX implementation, whose sizes are static).
+                    overflow_steps=int(a.overflow_steps[s, t]) if commanded and a.overflow_steps[s, t] >= 0 else None,
                 )
             )
     return rows

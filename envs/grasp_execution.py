@@ -158,9 +158,11 @@ class GraspInfo:
     # gripper contact's other body when it stopped), -1 = none (not blocked, or blocked by
     # not reaching the grasp depth).
     blocked_by: jax.Array
-    # Physics steps of the attempt whose constraint solver stopped at its iteration limit
+    # Physics steps of the attempt whose constraint solver stopped at its iteration limit, and
+    # those in which the physics dropped contacts or constraint rows past MJX-Warp's caps
     # (int32; MJX-Warp only, -1 on MJX's JAX implementation: scene.steps_counting_solver_limit).
     solver_limit_steps: jax.Array
+    overflow_steps: jax.Array
     # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z, number
     # of penetrating contacts (dist < 0) among those MJX kept: the solver's real load, the
     # TCP contact force against the approach (N, :func:`tcp_contact_wrench`'s z), the target's
@@ -393,7 +395,7 @@ def make_grasp_executor(
         d_start = scene.forward(m, place_arm(d, handles, q_pre, half_open))
 
         def control_step(carry, k):
-            d, q_cmd, blocked, z_stop, held_after_close, blocked_by, at_limit = carry
+            d, q_cmd, blocked, z_stop, held_after_close, blocked_by, at_limit, overflowed = carry
             t = k * dt
             tcp_z = d.site_xpos[handles.tcp_site, 2]
             ahead = t + ur5.SERVO_LAG_S
@@ -421,11 +423,12 @@ def make_grasp_executor(
             q_new, ok = topdown_ik(x, y, z_cmd, yaw, q_cmd)
             q_cmd = jnp.where(ok, q_new, q_cmd)
             d = d.replace(ctrl=d.ctrl.at[:6].set(q_cmd).at[handles.gripper_actuator].set(grip))
-            d, at_limit_now = scene.steps_counting_solver_limit(m, d, schedule.control_substeps)
-            at_limit = at_limit + at_limit_now if counting else at_limit
+            d, at_limit_now, overflowed_now = scene.steps_counting_solver_limit(m, d, schedule.control_substeps)
+            if counting:
+                at_limit, overflowed = at_limit + at_limit_now, overflowed + overflowed_now
             holding = held(d, body)
             held_after_close = jnp.where(k == k_closed, holding, held_after_close)
-            carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by, at_limit)
+            carry = (d, q_cmd, blocked, z_stop, held_after_close, blocked_by, at_limit, overflowed)
             if not record:
                 return carry, None
             if record == "qpos":
@@ -435,8 +438,11 @@ def make_grasp_executor(
             return carry, trace + (force_z, target_pose)
 
         counting = contacts.is_warp(d_start)  # MJX's JAX solver does not report its iterations
-        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1), jnp.int32(0 if counting else -1))
-        (d_end, _, blocked, _, held_after_close, blocked_by, at_limit), trace = jax.lax.scan(control_step, init, jnp.arange(n_control))
+        unmeasured = jnp.int32(0 if counting else -1)
+        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1), unmeasured, unmeasured)
+        (d_end, _, blocked, _, held_after_close, blocked_by, at_limit, overflowed), trace = jax.lax.scan(
+            control_step, init, jnp.arange(n_control)
+        )
         lift = d_end.qpos[object_qpos[target] + 2] - target_z0
         holding = held(d_end, body)
         success = reachable & ~blocked & holding & (lift >= schedule.min_lift_m)
@@ -453,6 +459,7 @@ def make_grasp_executor(
             sim_time_s=jnp.where(reachable, n_control * dt, 0.0),
             blocked_by=jnp.where(reachable & blocked, blocked_by, -1).astype(jnp.int32),
             solver_limit_steps=jnp.where(reachable | (not counting), at_limit, 0),
+            overflow_steps=jnp.where(reachable | (not counting), overflowed, 0),
             trace=trace if record else (),
         )
         return d_out, info

@@ -63,6 +63,7 @@ class Attempts:
     grasp_depth: jax.Array  # planned finger-tip depth along the camera axis, metres
     surface_depth: jax.Array  # depth of the target's top, where (u, v) is read, metres
     solver_limit_steps: jax.Array  # int32: physics steps with the solver at its iteration limit (-1: not measured)
+    overflow_steps: jax.Array  # int32: physics steps that dropped contacts or rows past Warp's caps (-1: not measured)
 
 
 @struct.dataclass
@@ -107,6 +108,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
         grasp_depth=grasp.depth,
         surface_depth=grasp.surface_depth,
         solver_limit_steps=info.solver_limit_steps,
+        overflow_steps=info.overflow_steps,
     )
 
 

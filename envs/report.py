@@ -122,20 +122,35 @@ def _pads_free(rows):
     return {"pads_free_rate": free / len(checked) if checked else None, "pads_checked": len(checked), "pads_free": free}
 
 
+def steps_summary(rows, field: str, what: str):
+    """Attempts whose rows count physics steps of a kind in ``field`` (None: not measured),
+    or None where no row measured it: ``attempts_measured``, ``attempts_<what>`` (those with
+    a step of the kind), ``steps_<what>`` and ``success_rate_<what>`` (None without such
+    attempts)."""
+    measured = [r for r in rows if r.get(field) is not None]
+    if not measured:
+        return None
+    hit = [r for r in measured if r[field] > 0]
+    return {
+        "attempts_measured": len(measured),
+        f"attempts_{what}": len(hit),
+        f"steps_{what}": sum(r[field] for r in measured),
+        f"success_rate_{what}": sum(r["success"] for r in hit) / len(hit) if hit else None,
+    }
+
+
 def solver_limit_summary(rows):
     """Attempts whose physics hit the solver's iteration limit, or None where no row carries
     the count (it comes from MJX-Warp only): ``attempts_measured``, ``attempts_at_limit``,
     ``steps_at_limit``, ``success_rate_at_limit`` (None without such attempts)."""
-    measured = [r for r in rows if r.get("solver_limit_steps") is not None]
-    if not measured:
-        return None
-    at_limit = [r for r in measured if r["solver_limit_steps"] > 0]
-    return {
-        "attempts_measured": len(measured),
-        "attempts_at_limit": len(at_limit),
-        "steps_at_limit": sum(r["solver_limit_steps"] for r in measured),
-        "success_rate_at_limit": sum(r["success"] for r in at_limit) / len(at_limit) if at_limit else None,
-    }
+    return steps_summary(rows, "solver_limit_steps", "at_limit")
+
+
+def overflow_summary(rows):
+    """Attempts whose physics dropped contacts or constraint rows past MJX-Warp's caps, or
+    None where no row carries the count (MJX-Warp only): ``attempts_measured``,
+    ``attempts_overflowed``, ``steps_overflowed``, ``success_rate_overflowed``."""
+    return steps_summary(rows, "overflow_steps", "overflowed")
 
 
 def summarize(rows: list[dict], protocol: str, object_names) -> dict:
@@ -148,7 +163,8 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
     totals are), per object the same, failure ``reasons``, ``blocked_by``, and where the rows
     carry the ground-truth pad check, ``pads_free_rate`` and ``blocked`` split by it; where
     they carry the solver's iteration count (MJX-Warp), ``solver_limit``: how many attempts
-    had a physics step end at the iteration limit, and those attempts' success rate.
+    had a physics step end at the iteration limit, and those attempts' success rate, and
+    ``overflow``: the same for steps that dropped contacts or constraint rows past Warp's caps.
     ``paired[exp]["a-b"]`` (the first method against each other one) is the difference of
     the success rates on the scenes both ran, with a paired scene bootstrap ``ci95``. A
     method without counted attempts has ``macro_success_rate`` and ``ci95_scenes`` None, and
@@ -186,6 +202,9 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             solver_limit = solver_limit_summary(good)
             if solver_limit:
                 entry["solver_limit"] = solver_limit
+            overflow = overflow_summary(good)
+            if overflow:
+                entry["overflow"] = overflow
             if entry["pads_checked"]:
                 # Was the obstacle under a pad before the descent (planner or perception) or did
                 # it arrive during it (pushed, physics)?

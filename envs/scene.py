@@ -127,23 +127,33 @@ def forward(mx, d):
 
 
 def steps_counting_solver_limit(mx, d, n: int):
-    """``n`` physics steps -> ``(d, at_limit)``: int32, how many of them ended with the
-    constraint solver stopped by its iteration limit (``mx.opt.iterations``) rather than by
-    its tolerance, -1 where not measured.
+    """``n`` physics steps -> ``(d, at_limit, overflowed)``, two int32 counts of those steps,
+    -1 where not measured:
+
+    * ``at_limit``: the steps that ended with the constraint solver stopped by its iteration
+      limit (``mx.opt.iterations``) rather than by its tolerance;
+    * ``overflowed``: the steps in which MJX-Warp dropped contacts or constraint rows: the
+      contact pool that all worlds of the call share was over its size (``naconmax``; then
+      every world of the call counts the step, the pool does not say whose contacts went),
+      or this world needed more constraint rows than it has (``njmax``). Warp counts both
+      past their caps (``nacon``, ``nefc``) and keeps only what fits.
 
     MJX-Warp records each world's iteration count (``Data._impl.solver_niter``); MJX's JAX
-    solver keeps its count inside its loop and never writes it back (it stays 0), so on the
-    JAX implementation the steps are plain and ``at_limit`` is -1."""
+    solver keeps its count inside its loop and never writes it back (it stays 0), and its
+    contacts and rows are sized statically, so on the JAX implementation the steps are plain
+    and both counts are -1."""
     if not contacts.is_warp(d):
-        return jax.lax.fori_loop(0, n, lambda _, dd: step(mx, dd), d), jnp.int32(-1)
+        return jax.lax.fori_loop(0, n, lambda _, dd: step(mx, dd), d), jnp.int32(-1), jnp.int32(-1)
     limit = int(mx.opt.iterations)
 
     def one(_, carry):
-        dd, at_limit = carry
+        dd, at_limit, overflowed = carry
         dd = step(mx, dd)
-        return dd, at_limit + jnp.sum(dd._impl.solver_niter >= limit).astype(jnp.int32)
+        w = dd._impl
+        over = jnp.any(w.nacon > w.naconmax) | jnp.any(w.nefc > w.njmax)
+        return dd, at_limit + jnp.sum(w.solver_niter >= limit).astype(jnp.int32), overflowed + over.astype(jnp.int32)
 
-    return jax.lax.fori_loop(0, n, one, (d, jnp.int32(0)))
+    return jax.lax.fori_loop(0, n, one, (d, jnp.int32(0), jnp.int32(0)))
 
 
 def without_solver_limit_warning(mx):

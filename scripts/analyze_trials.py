@@ -37,17 +37,27 @@ def pct(counter, total):
 GENERATOR_MIN_OBSTACLE_MM = 50.0  # datagen.GeneratorConfig.obstacle_gap_m[0]
 
 
-def solver_limit_line(counted):
-    """One line on the attempts whose physics hit the solver's iteration limit, or None where
-    the trials do not carry the count (MJX's JAX implementation does not report it)."""
-    s = report.solver_limit_summary(counted)
+def _steps_line(counted, field, what, label):
+    """One line on the attempts with a physics step of a kind (``report.steps_summary``), or
+    None where the trials do not carry the count (MJX's JAX implementation does not)."""
+    s = report.steps_summary(counted, field, what)
     if s is None:
         return None
-    elsewhere = [r["success"] for r in counted if r.get("solver_limit_steps") == 0]
+    elsewhere = [r["success"] for r in counted if r.get(field) == 0]
     rate = lambda x: "-" if x is None else f"{100 * x:.1f}%"
-    return (f"solver at its iteration limit: {s['attempts_at_limit']} of {s['attempts_measured']} attempts "
-            f"({s['steps_at_limit']} steps); success {rate(s['success_rate_at_limit'])} there, "
+    return (f"{label}: {s[f'attempts_{what}']} of {s['attempts_measured']} attempts "
+            f"({s[f'steps_{what}']} steps); success {rate(s[f'success_rate_{what}'])} there, "
             f"{rate(float(np.mean(elsewhere)) if elsewhere else None)} elsewhere")
+
+
+def solver_limit_line(counted):
+    """The attempts whose physics hit the solver's iteration limit (MJX-Warp trials only)."""
+    return _steps_line(counted, "solver_limit_steps", "at_limit", "solver at its iteration limit")
+
+
+def overflow_line(counted):
+    """The attempts whose physics dropped contacts or constraint rows past MJX-Warp's caps."""
+    return _steps_line(counted, "overflow_steps", "overflowed", "contacts or constraint rows dropped")
 
 
 def obstacle_table(rows, exp, setting=0):
@@ -93,9 +103,9 @@ def main():
         print("   reasons %:", pct(collections.Counter(r["reason"] for r in counted), n))
         blocked = [r for r in counted if r["reason"] == "blocked"]
         print("   blocked by (% of blocked):", pct(collections.Counter(r.get("blocked_by", "?") for r in blocked), len(blocked)))
-        solver = solver_limit_line(counted)
-        if solver:
-            print("  ", solver)
+        for line in (solver_limit_line(counted), overflow_line(counted)):
+            if line:
+                print("  ", line)
         errors = [r for r in rs if not r["counted"]]
         if errors:
             print(f"   physics errors: {len(errors)};", dict(collections.Counter(r["object"] for r in errors)))

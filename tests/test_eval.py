@@ -141,6 +141,7 @@ def test_paper_protocol_summary_and_trials(paper_run):
     assert e["pads_checked"] == len(commanded)
     # MJX's JAX solver does not report its iterations: the trials say "not measured".
     assert all(r["solver_limit_steps"] is None for r in rows) and "solver_limit" not in e
+    assert all(r["overflow_steps"] is None for r in rows) and "overflow" not in e
     assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
     # Where the wall time went: one compilation, then device calls, gathers and trial rows.
     t = summary["timings"]

@@ -118,6 +118,7 @@ def test_no_nan_and_deterministic(outcome):
     assert np.all(np.isfinite(np.asarray(d.qpos))) and np.all(np.isfinite(np.asarray(d.qvel)))
     # MJX's JAX solver does not report its iterations: "not measured", never a made-up 0.
     np.testing.assert_array_equal(np.asarray(info.solver_limit_steps), -1)
+    np.testing.assert_array_equal(np.asarray(info.overflow_steps), -1)  # its sizes are static: nothing to count
     np.testing.assert_array_equal(np.asarray(d.qpos), np.asarray(d_again.qpos))
     np.testing.assert_array_equal(np.asarray(info.reason), np.asarray(info_again.reason))
 

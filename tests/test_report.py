@@ -86,6 +86,19 @@ def test_solver_limit_counts_only_rows_that_measured_it():
     assert e["success_rate_at_limit"] == pytest.approx(np.mean([r["success"] for r in at_limit]))
 
 
+def test_overflow_counts_only_rows_that_measured_it_and_apart_from_the_solver_limit():
+    rows = rows_for("idt", [[1, 0, 1] for _ in range(2)])
+    assert "overflow" not in report.summarize(rows, "paper", ("apple", "banana"))["experiments"]["exp2"]["idt"]
+    for i, r in enumerate(rows):  # 6 attempts, all measured: steps dropped 0, 0, 5, 0, 0, 1; none at the limit
+        r["overflow_steps"], r["solver_limit_steps"] = (5 if i == 2 else 1 if i == 5 else 0), 0
+    e = report.summarize(rows, "paper", ("apple", "banana"))["experiments"]["exp2"]["idt"]
+    hit = [rows[2], rows[5]]
+    assert e["overflow"]["attempts_measured"] == 6 and e["overflow"]["attempts_overflowed"] == 2
+    assert e["overflow"]["steps_overflowed"] == 6
+    assert e["overflow"]["success_rate_overflowed"] == pytest.approx(np.mean([r["success"] for r in hit]))
+    assert e["solver_limit"]["attempts_at_limit"] == 0 and e["solver_limit"]["success_rate_at_limit"] is None
+
+
 def test_clearing_rates_and_their_scene_intervals():
     # Clutter removal, 20 scenes of 5 objects: 10 cleared in 5 straight successes, 10 stopped
     # after 2 failures with nothing removed. Cleared 50 of 100; attempts per cleared object

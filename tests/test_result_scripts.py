@@ -71,7 +71,7 @@ def test_obstacle_table_counts_pad_hits_per_method_against_pca():
         "no counted attempt's pads were on an object before the descent (6 attempts)"]
 
 
-def test_solver_limit_line_only_for_trials_that_carry_the_count():
+def test_solver_limit_and_overflow_lines_only_for_trials_that_carry_the_count():
     analyze = script("analyze_trials")
     rows = [row(0, "idt", s, s < 3) for s in range(5)]  # successes in scenes 0-2
     assert analyze.solver_limit_line(rows) is None  # JAX trials: no count
@@ -80,6 +80,11 @@ def test_solver_limit_line_only_for_trials_that_carry_the_count():
     # Measured: 4 attempts; at the limit scenes 1 (success) and 3 (failure); elsewhere 0 and 2 (both successes).
     assert analyze.solver_limit_line(rows) == (
         "solver at its iteration limit: 2 of 4 attempts (6 steps); success 50.0% there, 100.0% elsewhere")
+    assert analyze.overflow_line(rows) is None  # the overflow count is its own field
+    for r, steps in zip(rows, (1, 0, 0, 0, 0)):
+        r["overflow_steps"] = steps
+    assert analyze.overflow_line(rows) == (
+        "contacts or constraint rows dropped: 1 of 5 attempts (1 steps); success 100.0% there, 50.0% elsewhere")
 
 
 def test_plot_sweep_orders_settings_by_the_swept_value(tmp_path):

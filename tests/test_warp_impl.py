@@ -80,6 +80,8 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
     attempt_steps = env.schedule.physics_steps(float(env.model.opt.timestep))
     limit_steps = np.asarray(info.solver_limit_steps)
     assert limit_steps.shape == (WORLDS,) and np.all((0 <= limit_steps) & (limit_steps <= attempt_steps)), limit_steps
+    # The caps hold every contact and row of these dense worlds: no step dropped any.
+    np.testing.assert_array_equal(np.asarray(info.overflow_steps), 0)
     for w in range(WORLDS):
         reason = clutter.ENV_REASONS[int(info.reason[w])]
         assert bool(info.success[w]) == (reason == "ok")
@@ -88,3 +90,21 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
         else:
             assert bool(after.present[w, 0]) and int(seen_after[w]) > 0
     assert np.any(np.asarray(info.success)), [clutter.ENV_REASONS[int(r)] for r in np.asarray(info.reason)]
+
+
+def test_steps_past_the_contact_pool_or_the_row_cap_are_counted():
+    """A 10 cm box resting on a plane makes 4 contacts (condim 4: 6 rows each). With room for
+    them every step is clean; a pool of 2 contacts or a cap of 8 rows drops some at every step."""
+    import mujoco
+    from mujoco import mjx
+
+    xml = """<mujoco><worldbody><geom type="plane" size="1 1 .1"/>
+      <body pos="0 0 .049"><freejoint/><geom type="box" size=".05 .05 .05" condim="4"/></body>
+    </worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    mx = mjx.put_model(model, impl="warp")
+    run = jax.jit(lambda d: scene.steps_counting_solver_limit(mx, d, 2)[1:])
+    for naconmax, njmax, dropped in ((8, 64, 0), (2, 64, 2), (8, 8, 2)):
+        d = mjx.make_data(model, impl="warp", naconmax=naconmax, njmax=njmax)
+        at_limit, overflowed = (int(x) for x in run(d))
+        assert overflowed == dropped and 0 <= at_limit <= 2, (naconmax, njmax, overflowed)
