@@ -161,9 +161,9 @@ class StepInfo:
     pads_free: jax.Array
     pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
     # Physics steps of the attempt that ended with the constraint solver at its iteration
-    # limit, and those that dropped contacts or constraint rows past MJX-Warp's caps
-    # (MJX-Warp; -1 on MJX's JAX implementation, which does not report them; 0 when no
-    # attempt ran).
+    # limit, and those of the attempt and the settle after it that dropped contacts or
+    # constraint rows past MJX-Warp's caps (MJX-Warp; -1 on MJX's JAX implementation, which
+    # does not report them; 0 when no attempt ran).
     solver_limit_steps: jax.Array
     overflow_steps: jax.Array
     # ``execute_grasp(..., record=True)`` only: (n_control, nq) qpos after each control step
@@ -397,8 +397,10 @@ class ClutterEnv:
         return jax.lax.dynamic_update_slice(qpos, value.astype(qpos.dtype), (a,))
 
     def _settle(self, model, d, seconds):
+        """``seconds`` of physics -> ``(d, at_limit, overflowed)``, the step counts of
+        :func:`scene.steps_counting_solver_limit` (-1 on MJX's JAX implementation)."""
         n = max(1, int(round(seconds / float(self.model.opt.timestep))))
-        return jax.lax.fori_loop(0, n, lambda _, dd: scene.step(model, dd), d)
+        return scene.steps_counting_solver_limit(model, d, n)
 
     @full_precision
     def reset(self, key, object_mask=None, gap_m=None) -> State:
@@ -409,7 +411,7 @@ class ClutterEnv:
         key, k_layout = jax.random.split(key)
         slot_object, poses, ok = self._sample_layout(k_layout, object_mask, gap_m)
         # Dropped from 0.5 mm: the settle finds each object's resting contact.
-        d = self._settle(self.world_model(slot_object), self._placed(slot_object, poses, 0.0005), self.config.settle_s)
+        d, _, _ = self._settle(self.world_model(slot_object), self._placed(slot_object, poses, 0.0005), self.config.settle_s)
         return self._new_state(d, slot_object, ok, key)
 
     @full_precision
@@ -594,7 +596,8 @@ class ClutterEnv:
         d = d.replace(qpos=jnp.where(success, parked, d.qpos), qvel=jnp.where(success, parked_vel, d.qvel))
         held = (d.xfrc_applied[self._object_body, 2] > 0) | (success & (jnp.arange(n_slots) == target))
         d = scene.hold_parked(d, self.handles, self._weights[state.slot_object], held)
-        d = d.where(attempted, self._settle(model, d, self.config.after_attempt_settle_s))
+        settled, _, settle_overflowed = self._settle(model, d, self.config.after_attempt_settle_s)
+        d = d.where(attempted, settled)
         # MJX occasionally returns NaN mid-attempt (seen once in ~50 attempts on the CPU, a
         # pad resting on clutter after a protective stop). Such an attempt is undone and
         # reported as physics_error, never counted as a grasp outcome.
@@ -630,7 +633,9 @@ class ClutterEnv:
             pads_free=pads_free,
             pads_hit=pads_hit,
             solver_limit_steps=jnp.where(attempted | (info.solver_limit_steps < 0), info.solver_limit_steps, 0),
-            overflow_steps=jnp.where(attempted | (info.overflow_steps < 0), info.overflow_steps, 0),
+            overflow_steps=jnp.where(
+                info.overflow_steps < 0, info.overflow_steps, jnp.where(attempted, info.overflow_steps + settle_overflowed, 0)
+            ),
             qpos_trace=info.trace if record else (),
         )
         return new_state, step_info
