@@ -146,30 +146,31 @@ def compile_row(fns, n, attempt_only=False):
     return [c for c, _ in out], dict(zip(("reset", "observe", "plan", "attempt"), (t for _, t in out)))
 
 
-def outcomes(info, attempt_steps, base_reasons=None):
-    """A row's grasp outcomes: success rate; the shares of the attempts' physics steps that
-    ended with the solver at its iteration limit and that dropped contacts or constraint rows
-    past Warp's caps (MJX-Warp; None where not measured); and,
+def outcomes(info, attempt_steps, steps, base_reasons=None):
+    """A row's grasp outcomes: success rate; the share of the attempts' physics steps
+    (``attempt_steps`` each) that ended with the solver at its iteration limit, and of those
+    and the settles after them (``steps`` each) that dropped contacts or constraint rows past
+    Warp's caps (MJX-Warp; None where not measured); and,
     for a row run on the base row's scenes and grasps, the share of attempts that ended for
     the same reason as there (how much the variant changes outcomes, not just cost)."""
-    step_share = lambda steps: float(np.mean(steps) / attempt_steps) if np.all(steps >= 0) else None
+    share = lambda counts, per_attempt: float(np.mean(counts) / per_attempt) if np.all(counts >= 0) else None
     out = dict(
         success_rate=float(np.mean(np.asarray(info.success))),
-        solver_limit_step_share=step_share(np.asarray(info.solver_limit_steps)),
-        overflow_step_share=step_share(np.asarray(info.overflow_steps)),
+        solver_limit_step_share=share(np.asarray(info.solver_limit_steps), attempt_steps),
+        overflow_step_share=share(np.asarray(info.overflow_steps), steps),
     )
     if base_reasons is not None:
         out["same_reason_as_base"] = float(np.mean(np.asarray(info.reason) == base_reasons))
     return out
 
 
-def time_attempt_row(programs, n, states, grasps, base_reasons, attempt_steps):
+def time_attempt_row(programs, n, states, grasps, base_reasons, attempt_steps, steps):
     """An attempt-only row: the attempt program on another row's states and grasps."""
     t_att, (_, info) = timed(programs[3], states, grasps, repeats=1)
-    return dict(worlds=n, attempts_per_s=n / t_att, **outcomes(info, attempt_steps, base_reasons))
+    return dict(worlds=n, attempts_per_s=n / t_att, **outcomes(info, attempt_steps, steps, base_reasons))
 
 
-def time_row(env, programs, n, attempt_steps, base_reasons=None):
+def time_row(env, programs, n, attempt_steps, steps, base_reasons=None):
     reset, observe, plan, attempt = programs
     keys = jax.random.split(jax.random.PRNGKey(0), n)  # the same scenes in every row
     t_reset, states = timed(reset, keys, repeats=1)
@@ -185,7 +186,7 @@ def time_row(env, programs, n, attempt_steps, base_reasons=None):
         attempts_per_s=n / t_att,
         cycles_per_s=n / cycle,
         share=dict(rays=t_obs / cycle, planning=t_plan / cycle, physics=t_att / cycle),
-        **outcomes(info, attempt_steps, base_reasons),
+        **outcomes(info, attempt_steps, steps, base_reasons),
         valid_grasps=float(np.mean(np.asarray(grasps.valid))),
         placement_ok=float(np.mean(np.asarray(states.placement_ok))),
     )
@@ -239,10 +240,10 @@ def main():
         env, _, steps, attempt_steps, overrides = built[name]
         if attempt_only(name):
             states = base_inputs[n][0]
-            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n], base_reasons[n], attempt_steps)
+            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n], base_reasons[n], attempt_steps, steps)
         else:
             # A full variant row draws the base row's scenes (the same keys) and settles them with its own physics.
-            states, reasons, row = time_row(env, programs[(name, n)][0], n, attempt_steps, base_reasons.get(n))
+            states, reasons, row = time_row(env, programs[(name, n)][0], n, attempt_steps, steps, base_reasons.get(n))
             if name == "base":
                 base_reasons[n] = reasons
             if a.variants_attempt_only:  # the variants' attempts start from these scenes and grasps
