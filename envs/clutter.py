@@ -398,9 +398,9 @@ class ClutterEnv:
 
     def _settle(self, model, d, seconds):
         """``seconds`` of physics -> ``(d, at_limit, overflowed)``, the step counts of
-        :func:`scene.steps_counting_solver_limit` (-1 on MJX's JAX implementation)."""
+        :func:`scene.steps_counting_limits` (-1 on MJX's JAX implementation)."""
         n = max(1, int(round(seconds / float(self.model.opt.timestep))))
-        return scene.steps_counting_solver_limit(model, d, n)
+        return scene.steps_counting_limits(model, d, n)
 
     @full_precision
     def reset(self, key, object_mask=None, gap_m=None) -> State:

@@ -160,7 +160,7 @@ class GraspInfo:
     blocked_by: jax.Array
     # Physics steps of the attempt whose constraint solver stopped at its iteration limit, and
     # those in which the physics dropped contacts or constraint rows past MJX-Warp's caps
-    # (int32; MJX-Warp only, -1 on MJX's JAX implementation: scene.steps_counting_solver_limit).
+    # (int32; MJX-Warp only, -1 on MJX's JAX implementation: scene.steps_counting_limits).
     solver_limit_steps: jax.Array
     overflow_steps: jax.Array
     # With ``record=True``: per control step (TCP position (3,), TCP yaw, commanded z, number
@@ -423,7 +423,7 @@ def make_grasp_executor(
             q_new, ok = topdown_ik(x, y, z_cmd, yaw, q_cmd)
             q_cmd = jnp.where(ok, q_new, q_cmd)
             d = d.replace(ctrl=d.ctrl.at[:6].set(q_cmd).at[handles.gripper_actuator].set(grip))
-            d, at_limit_now, overflowed_now = scene.steps_counting_solver_limit(m, d, schedule.control_substeps)
+            d, at_limit_now, overflowed_now = scene.steps_counting_limits(m, d, schedule.control_substeps)
             if counting:
                 at_limit, overflowed = at_limit + at_limit_now, overflowed + overflowed_now
             holding = held(d, body)
@@ -438,8 +438,8 @@ def make_grasp_executor(
             return carry, trace + (force_z, target_pose)
 
         counting = contacts.is_warp(d_start)  # MJX's JAX solver does not report its iterations
-        unmeasured = jnp.int32(0 if counting else -1)
-        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1), unmeasured, unmeasured)
+        no_steps_yet = jnp.int32(0 if counting else -1)  # -1: not measured
+        init = (d_start, q_pre, jnp.array(False), z_pre, jnp.array(False), jnp.int32(-1), no_steps_yet, no_steps_yet)
         (d_end, _, blocked, _, held_after_close, blocked_by, at_limit, overflowed), trace = jax.lax.scan(
             control_step, init, jnp.arange(n_control)
         )

@@ -126,7 +126,7 @@ def forward(mx, d):
     return jax.lax.fori_loop(0, one, lambda _, dd: _forward(mx, dd), d)
 
 
-def steps_counting_solver_limit(mx, d, n: int):
+def steps_counting_limits(mx, d, n: int):
     """``n`` physics steps -> ``(d, at_limit, overflowed)``, two int32 counts of those steps,
     -1 where not measured:
 
@@ -160,7 +160,7 @@ def without_solver_limit_warning(mx):
     """The MJX-Warp model ``mx`` without Warp's print when a step's solver reaches its
     iteration limit. Warp prints it from every world at every such step, which floods a GPU
     run's log with one line per event; the attempts count those steps instead
-    (:func:`steps_counting_solver_limit`, ``solver_limit`` in summary.json). Every other
+    (:func:`steps_counting_limits`, ``solver_limit`` in summary.json). Every other
     overflow warning (contact and constraint pools, line search, bad accelerations) stays."""
     from mujoco.mjx.third_party import mujoco_warp  # Warp's model only; needs warp-lang
 

@@ -10,9 +10,11 @@ Warp's -O2 for CPUs, which cut a cold run of this module from 83 to 69 s.
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 import warp
+from mujoco import mjx
 
 import envs
 from envs import clutter, contacts, scene
@@ -95,15 +97,12 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
 def test_steps_past_the_contact_pool_or_the_row_cap_are_counted():
     """A 10 cm box resting on a plane makes 4 contacts (condim 4: 6 rows each). With room for
     them every step is clean; a pool of 2 contacts or a cap of 8 rows drops some at every step."""
-    import mujoco
-    from mujoco import mjx
-
     xml = """<mujoco><worldbody><geom type="plane" size="1 1 .1"/>
       <body pos="0 0 .049"><freejoint/><geom type="box" size=".05 .05 .05" condim="4"/></body>
     </worldbody></mujoco>"""
     model = mujoco.MjModel.from_xml_string(xml)
     mx = mjx.put_model(model, impl="warp")
-    run = jax.jit(lambda d: scene.steps_counting_solver_limit(mx, d, 2)[1:])
+    run = jax.jit(lambda d: scene.steps_counting_limits(mx, d, 2)[1:])
     for naconmax, njmax, dropped in ((8, 64, 0), (2, 64, 2), (8, 8, 2)):
         d = mjx.make_data(model, impl="warp", naconmax=naconmax, njmax=njmax)
         at_limit, overflowed = (int(x) for x in run(d))
