@@ -21,9 +21,11 @@ attempts/s = steps/s / physics steps per attempt.
 Each row also gives its success rate; on MJX-Warp the share of the attempts' physics steps
 whose solver stopped at its iteration limit (MJX's JAX solver does not report it); and for
 every variant row the share of attempts that ended for the same reason as in the
-base row (an attempt-only row on the base row's settled scenes and grasps; a full row on
-the same scenes settled by its own physics, e.g. ``--variant nj256 warp_njmax=256``, which
-must be a full row: the constraint arrays belong to the settled state).
+base row (an attempt-only row on the base row's settled scenes and grasps: each scene's
+mechanical state carried into the variant's own Data layout by ``ClutterEnv.restate``,
+which recomputes contacts and constraint rows under the variant's physics, so condim,
+cone and row-cap variants compare on identical starting configurations; a full row on the
+same scenes settled by its own physics).
 
 Every (variant, world count) row is compiled first, all at once, then timed alone; all rows
 draw the same scenes (the same keys).
@@ -164,8 +166,10 @@ def outcomes(info, attempt_steps, steps, base_reasons=None):
     return out
 
 
-def time_attempt_row(programs, n, states, grasps, base_reasons, attempt_steps, steps):
-    """An attempt-only row: the attempt program on another row's states and grasps."""
+def time_attempt_row(env, programs, n, states, grasps, base_reasons, attempt_steps, steps):
+    """An attempt-only row: the attempt program on another row's scenes (carried into this
+    variant's Data layout and contact model by ``env.restate``, untimed) and grasps."""
+    states = jax.block_until_ready(jax.jit(jax.vmap(env.restate))(states))
     t_att, (_, info) = timed(programs[3], states, grasps, repeats=1)
     return dict(worlds=n, attempts_per_s=n / t_att, **outcomes(info, attempt_steps, steps, base_reasons))
 
@@ -240,7 +244,7 @@ def main():
         env, _, steps, attempt_steps, overrides = built[name]
         if attempt_only(name):
             states = base_inputs[n][0]
-            row = time_attempt_row(programs[(name, n)][0], n, *base_inputs[n], base_reasons[n], attempt_steps, steps)
+            row = time_attempt_row(env, programs[(name, n)][0], n, *base_inputs[n], base_reasons[n], attempt_steps, steps)
         else:
             # A full variant row draws the base row's scenes (the same keys) and settles them with its own physics.
             states, reasons, row = time_row(env, programs[(name, n)][0], n, attempt_steps, steps, base_reasons.get(n))

@@ -426,6 +426,27 @@ class ClutterEnv:
         d = scene.forward(self.world_model(slot_object), self._placed(slot_object, poses, 0.0))
         return self._new_state(d, slot_object, jnp.array(True), jax.random.PRNGKey(0))
 
+    # Data fields that define a world's mechanical state (everything else mjx.forward
+    # recomputes from them): what carries a scene from one physics model to another.
+    STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "qfrc_applied", "xfrc_applied", "qacc_warmstart", "time")
+
+    @full_precision
+    def restate(self, state: State) -> State:
+        """``state`` (a scene of an env with the same robot, slots and object set, possibly
+        other contact physics: condim, cone, MJX implementation) in this env's Data layout:
+        its mechanical state (``STATE_FIELDS``) copied, contacts and constraint rows
+        recomputed under this env's physics by one ``forward``. The same scene, so two
+        contact models can be compared on identical starting configurations. Jit- and
+        vmap-able; raises ValueError when a field's shape differs (another robot or scene)."""
+        fields = {}
+        for name in self.STATE_FIELDS:
+            mine, theirs = getattr(self._d0, name), getattr(state.data, name)
+            if jnp.shape(mine) != jnp.shape(theirs):
+                raise ValueError(f"restate: Data.{name} has shape {jnp.shape(theirs)}, this env's is {jnp.shape(mine)}")
+            fields[name] = jnp.asarray(theirs, jnp.asarray(mine).dtype)
+        d = jax.lax.optimization_barrier(self._d0).replace(**fields)
+        return state.replace(data=scene.forward(self.world_model(state.slot_object), d))
+
     def _placed(self, slot_object, poses, z):
         """The initial Data with slot i at (x, y, yaw) = poses[i], its frame ``z`` above the
         table, at rest, nothing parked."""
