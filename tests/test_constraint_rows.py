@@ -43,7 +43,7 @@ def test_limits_friction_loss_and_equalities_are_counted():
     </mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
     # 2 limited joints + 1 friction-loss DOF + weld 6 + connect 3 + joint coupling 1, and
-    # 10 contacts at condim 3 under the default pyramidal cone (4 rows each).
+    # 10 contacts at condim 3 under MuJoCo's default pyramidal cone (4 rows each).
     assert scene.max_constraint_rows(m, 10) == 2 + 1 + 6 + 3 + 1 + 40
 
 
