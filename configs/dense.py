@@ -29,6 +29,9 @@ def get_config(size: str = ""):
         c.data.scenes = 262144
         c.data.worlds_per_call = 4096
         c.data.vmap_worlds = 0
+        # 4,096 worlds x 76,800 rays tested against every seen geom at once asked XLA for
+        # 214 GiB on an H100; 64 passes hold one to what eval_paper.py casts (tests/test_configs.py).
+        c.data.env.ray_chunks = 64
         c.train.batch_size = 512
         c.train.steps = 20000
         c.train.log_every = 1000

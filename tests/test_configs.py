@@ -96,3 +96,28 @@ def test_sensing_sweep_enables_its_model_and_sweeps_one_field():
     assert sensing.get_config("miss").env.segmentation_model["miss_area_px"] == 400
     with pytest.raises(ValueError, match="axis must be one of"):
         sensing.get_config("blur")
+
+
+# Rays one vmapped call casts in one pass (worlds x pixels / ray_chunks): each is tested
+# against every geom the camera sees, so this sets the caster's memory. The most that ran
+# on one H100: eval_paper.py, 1000 worlds x 320 x 240 / 8 passes.
+MOST_RAYS_PER_PASS = 1000 * 320 * 240 // 8
+
+
+def _batched_env_configs(c):
+    """(worlds per vmapped call, env overrides) of a config that runs the clutter env batched."""
+    if "data" in c and "env" in c.data:  # grasp-data generation (configs/dense.py)
+        yield int(c.data.vmap_worlds) or int(c.data.worlds_per_call), c.data.env
+    if "env" in c and "worlds_per_device" in c:  # evaluations
+        yield int(c.vmap_worlds) or int(c.worlds_per_device), c.env
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_ray_cast_passes_stay_within_what_ran(name):
+    from envs import clutter
+
+    defaults = clutter.default_config()
+    for worlds, env in _batched_env_configs(importlib.import_module(f"configs.{name}").get_config()):
+        get = lambda k: env[k] if k in env else defaults[k]
+        rays = worlds * int(get("image_width")) * int(get("image_height")) // int(get("ray_chunks"))
+        assert rays <= MOST_RAYS_PER_PASS, f"{name}: {worlds} worlds cast {rays:,} rays per pass; raise env.ray_chunks"
