@@ -20,12 +20,13 @@ attempts/s = steps/s / physics steps per attempt.
 
 Each row also gives its success rate; on MJX-Warp the share of the attempts' physics steps
 whose solver stopped at its iteration limit (MJX's JAX solver does not report it); and for
-every variant row the share of attempts that ended for the same reason as in the
-base row (an attempt-only row on the base row's settled scenes and grasps: each scene's
-mechanical state carried into the variant's own Data layout by ``ClutterEnv.restate``,
-which recomputes contacts and constraint rows under the variant's physics, so condim,
-cone and row-cap variants compare on identical starting configurations; a full row on the
-same scenes settled by its own physics).
+every variant row the share of attempts that ended for the same reason as in the base row,
+with the others counted by (base reason -> variant reason). An attempt-only row runs on the
+base row's settled scenes and grasps: each scene's mechanical state is carried into the
+variant's own Data layout by ``ClutterEnv.restate``, which recomputes contacts and
+constraint rows under the variant's physics, so condim, cone and row-cap variants compare
+on identical starting configurations. A full row runs on the same scenes settled by its
+own physics.
 
 Every (variant, world count) row is compiled first, all at once, then timed alone; all rows
 draw the same scenes (the same keys).
@@ -39,6 +40,7 @@ repo's CPU machine: a vmapped one-world ``reset`` ran > 5 min, the same function
 from __future__ import annotations
 
 import argparse
+import collections
 import concurrent.futures
 import json
 import time
@@ -162,7 +164,13 @@ def outcomes(info, attempt_steps, steps, base_reasons=None):
         overflow_step_share=share(np.asarray(info.overflow_steps), steps),
     )
     if base_reasons is not None:
-        out["same_reason_as_base"] = float(np.mean(np.asarray(info.reason) == base_reasons))
+        reasons = np.asarray(info.reason)
+        out["same_reason_as_base"] = float(np.mean(reasons == base_reasons))
+        # Where the variant's outcomes differ, from which reason to which: what a physics
+        # change does, not only how much.
+        pairs = zip(base_reasons[reasons != base_reasons].tolist(), reasons[reasons != base_reasons].tolist())
+        changes = collections.Counter(f"{clutter.ENV_REASONS[b]} -> {clutter.ENV_REASONS[v]}" for b, v in pairs)
+        out["reason_changes"] = dict(changes.most_common())
     return out
 
 
@@ -263,6 +271,8 @@ def main():
         )
         rows.append(row)
         print(json.dumps(row), flush=True)
+        if row.get("reason_changes"):
+            print(f"{name}: attempts that ended otherwise than in the base row: {row['reason_changes']}", flush=True)
         if a.out:
             with open(a.out, "w") as f:
                 json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, nv=int(env.model.nv),

@@ -126,8 +126,8 @@ def default_config() -> ml_collections.ConfigDict:
     # have (warp_contacts_per_world: contacts beyond the pool are dropped); warp_njmax caps
     # the constraint rows of a world, and a row past it drops its contact. 0 (the default):
     # room for warp_contacts_per_world contacts at the model's largest contact
-    # dimensionality plus its joint-limit and equality rows (scene.max_constraint_rows: 393
-    # for the default physics, where MJX's JAX implementation has 345 rows for its 96 contacts).
+    # dimensionality plus its joint-limit and equality rows (scene.max_constraint_rows: 585
+    # for the default physics, where MJX's JAX implementation has 489 rows for its 96 contacts).
     c.physics_impl = "auto"
     c.warp_worlds = 0
     c.warp_contacts_per_world = 96

@@ -16,12 +16,11 @@ the objects in the scene lost their table and neighbour contacts (they sank and 
 Physics choices (MJX's JAX implementation; all in :class:`PhysicsOptions`):
 - 4 ms step, Euler with implicit joint damping: the servos' damping is joint damping, so
   the stiff arm servos stay stable at a step twice MuJoCo's default.
-- Newton solver, 10 iterations / 10 line-search steps, elliptic (round Coulomb) friction
-  cones with impratio 10 (friction that does not creep inside its cone: MuJoCo documents
-  impratio for elliptic cones and advises against high values with pyramidal ones);
-  condim 3 everywhere but at the gripper, whose rubber pads also resist spin about the
-  contact normal (condim 4, ``envs/gripper.py``). Pyramidal cones and condim 3 / 6 at the
-  pads are options (``cone``, ``pad_condim``); the choice and its cost are in docs/physics.md.
+- Newton solver, 10 iterations / 10 line-search steps, pyramidal friction cones with
+  impratio 10 (friction that does not creep inside its cone); condim 3 everywhere but at
+  the gripper, whose rubber pads also resist spin about the contact normal (condim 4,
+  ``envs/gripper.py``). Elliptic cones and condim 6 are options (``cone``, ``pad_condim``);
+  the choice and its cost are in docs/physics.md.
 - ``max_geom_pairs`` / ``max_contact_points`` cap the narrow phase and the constraint count
   (MJX pays for every candidate pair in every world, touching or not).
 """
@@ -60,10 +59,11 @@ class PhysicsOptions:
     ls_iterations: int = 10
     max_contact_points: int = 48
     max_geom_pairs: int = 32
-    # Friction cones: "elliptic" (a rubber pad's isotropic Coulomb cone; MuJoCo's impratio
-    # is defined for it) or "pyramidal" (2 (condim - 1) edges; on identical clutter scenes
-    # 19% of attempts ended otherwise, docs/physics.md).
-    cone: str = "elliptic"
+    # Friction cones: "pyramidal" or "elliptic". Elliptic is the round Coulomb cone MuJoCo
+    # documents impratio for, but at the default contact stiffness it let a pad press a 28 g
+    # brick 26 mm into the table (pyramidal: < 1 mm): the stiffness must be specified first.
+    # docs/physics.md, "Cones".
+    cone: str = "pyramidal"
     # Frictional over normal constraint impedance (MuJoCo's impratio). At 1, MuJoCo's soft
     # friction lets a grip creep under loads far inside its friction cone (a 30 g duck
     # squeezed with 35 N per pad slid out during the lift); real rubber does not creep

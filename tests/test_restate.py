@@ -14,14 +14,13 @@ COMMON = dict(object_set=["red_block", "board_eraser"], num_objects=2, image_wid
 
 @pytest.fixture(scope="module")
 def pyramidal():
-    # Pyramidal cones give a contact 2 (condim - 1) rows, elliptic ones (the default) condim:
-    # other array sizes.
     return envs.make("ur5_clutter", physics={"cone": "pyramidal"}, **COMMON)
 
 
 @pytest.fixture(scope="module")
 def elliptic():
-    return envs.make("ur5_clutter", **COMMON)
+    # Elliptic cones give a contact condim rows, pyramidal ones 2 (condim - 1): other array sizes.
+    return envs.make("ur5_clutter", physics={"cone": "elliptic"}, **COMMON)
 
 
 def _arranged(env):

@@ -72,8 +72,8 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
     assert np.all(np.asarray(grasp.valid))
     assert np.all(np.isfinite(np.asarray(after.data.qpos)))
     assert after.data._impl.contact__dist.shape == state.data._impl.contact__dist.shape  # merges kept the pool shared
-    # Room for every contact of the world's budget at the pads' 4 rows (condim 4, elliptic cones).
-    assert int(after.data._impl.njmax) == scene.max_constraint_rows(env.model, env.config.warp_contacts_per_world) == 393
+    # Room for every contact of the world's budget at the pads' 6 rows.
+    assert int(after.data._impl.njmax) == scene.max_constraint_rows(env.model, env.config.warp_contacts_per_world) == 585
     # Warp reports its solver's iterations: a count per world, at most one per physics step;
     # counted, so Warp's own print of it is off, and its other overflow warnings stay on.
     from mujoco.mjx.third_party import mujoco_warp
