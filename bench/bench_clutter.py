@@ -168,7 +168,8 @@ def outcomes(info, attempt_steps, steps, base_reasons=None):
         out["same_reason_as_base"] = float(np.mean(reasons == base_reasons))
         # Where the variant's outcomes differ, from which reason to which: what a physics
         # change does, not only how much.
-        pairs = zip(base_reasons[reasons != base_reasons].tolist(), reasons[reasons != base_reasons].tolist())
+        changed = reasons != base_reasons
+        pairs = zip(base_reasons[changed].tolist(), reasons[changed].tolist())
         changes = collections.Counter(f"{clutter.ENV_REASONS[b]} -> {clutter.ENV_REASONS[v]}" for b, v in pairs)
         out["reason_changes"] = dict(changes.most_common())
     return out
@@ -271,8 +272,6 @@ def main():
         )
         rows.append(row)
         print(json.dumps(row), flush=True)
-        if row.get("reason_changes"):
-            print(f"{name}: attempts that ended otherwise than in the base row: {row['reason_changes']}", flush=True)
         if a.out:
             with open(a.out, "w") as f:
                 json.dump(dict(device=device, precision=a.precision, object_set=a.object_set, nv=int(env.model.nv),

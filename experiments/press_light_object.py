@@ -32,16 +32,17 @@ PAD_OVER_CENTRE_X = -(WIDTH_M / 2 + 0.0045)
 
 
 def physics_and_geom_overrides(pairs):
-    physics, geom = {}, {}
+    physics, geom, defaults = {}, {}, scene.PhysicsOptions()
     for kv in pairs:
         key, value = kv.split("=", 1)
         if key == "geom_solref":
             geom["solref"] = float(value)
         elif key == "geom_solimp":
             geom["solimp"] = tuple(float(x) for x in value.split(","))
+        elif hasattr(defaults, key):
+            physics[key] = type(getattr(defaults, key))(value)
         else:
-            field = {f.name: f for f in scene.PhysicsOptions.__dataclass_fields__.values()}[key]
-            physics[key] = type(field.default)(value) if not isinstance(field.default, str) else value
+            raise SystemExit(f"unknown option {key!r}: a scene.PhysicsOptions field, geom_solref or geom_solimp")
     return scene.PhysicsOptions(**physics), geom
 
 
