@@ -118,7 +118,7 @@ def default_config() -> ml_collections.ConfigDict:
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
     # MJX implementation: "jax" (any backend), "warp" (MJX's Warp implementation, for NVIDIA
     # GPUs; needs `pip install -e '.[warp]'`; envs/README.md) or "auto" (the default: "warp"
-    # where JAX runs on a GPU, warp-lang and mujoco_warp import and warp_worlds is set, as
+    # where JAX runs on a GPU, warp-lang and MJX's MuJoCo Warp import and warp_worlds is set, as
     # the evaluation sets it; else "jax". The env's config then holds the choice, and
     # evaluation summaries record it).
     # Warp pools the contacts of all worlds of a vmapped call in one list, so it must know
@@ -174,11 +174,16 @@ class StepInfo:
 PHYSICS_IMPLS = ("auto", "jax", "warp")
 
 
+WARP_MODULES = ("warp", "mujoco.mjx.third_party.mujoco_warp")
+
+
 def warp_available() -> bool:
-    """Whether MJX's Warp implementation can be imported (warp-lang and mujoco_warp)."""
+    """Whether MJX's Warp implementation can be imported: warp-lang and the copy of MuJoCo
+    Warp that mujoco-mjx ships inside its package (mujoco-mjx >= 3.3 has no top-level
+    ``mujoco_warp``). Looked up, not imported: importing warp costs seconds."""
     import importlib.util
 
-    return all(importlib.util.find_spec(m) is not None for m in ("warp", "mujoco_warp"))
+    return all(importlib.util.find_spec(m) is not None for m in WARP_MODULES)
 
 
 def resolve_physics_impl(requested: str, backend: str | None = None, warp: bool | None = None) -> str:
@@ -206,7 +211,7 @@ class ClutterEnv:
         if impl != c.physics_impl:
             c.physics_impl = impl
             if impl == "warp":
-                print("physics_impl=auto: MJX-Warp (a GPU with warp-lang and mujoco_warp)")
+                print("physics_impl=auto: MJX-Warp (a GPU, and warp-lang with MJX's MuJoCo Warp import)")
         self.config = c
         self.object_names = objects.resolve_object_set(
             c.object_set if isinstance(c.object_set, str) else tuple(c.object_set)

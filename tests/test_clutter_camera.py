@@ -152,6 +152,22 @@ def test_auto_physics_picks_warp_only_on_a_gpu_with_warp():
         clutter.resolve_physics_impl("mujoco")
 
 
+def test_warp_available_agrees_with_importing_mjx_warp():
+    """The lookup behind "auto" must find MJX's Warp where it imports (a lookup of a module
+    name mujoco-mjx no longer ships sent every GPU run to the JAX implementation)."""
+    import importlib
+
+    from envs import clutter
+
+    try:
+        for name in clutter.WARP_MODULES:
+            importlib.import_module(name)
+        imports = True
+    except ImportError:
+        imports = False
+    assert clutter.warp_available() == imports
+
+
 @pytest.mark.slow
 def test_depth_model_in_the_camera(env, observe):
     """depth_model and segmentation_model on: the same exact images without a key (the
