@@ -60,9 +60,10 @@ class PhysicsOptions:
     max_contact_points: int = 48
     max_geom_pairs: int = 32
     # Friction cones: "pyramidal" or "elliptic". Elliptic is the round Coulomb cone MuJoCo
-    # documents impratio for, but at the default contact stiffness it let a pad press a 28 g
-    # brick 26 mm into the table (pyramidal: < 1 mm): the stiffness must be specified first.
-    # docs/physics.md, "Cones".
+    # documents impratio for, but a soft contact's give scales with load over mass: under the
+    # arm it let a pad press a 28 g brick 34 mm into the table (3 mm at the stiffest time
+    # constant the 4 ms step allows), where pyramidal with impratio 10 sinks any object by
+    # 0.8 mm. docs/physics.md, "Cones"; experiments/press_light_object.py checks it.
     cone: str = "pyramidal"
     # Frictional over normal constraint impedance (MuJoCo's impratio). At 1, MuJoCo's soft
     # friction lets a grip creep under loads far inside its friction cone (a 30 g duck
