@@ -160,6 +160,7 @@ class StepInfo:
     # nothing in the scene (grasp_execution.make_pad_check).
     pads_free: jax.Array
     pads_hit: jax.Array  # what a pad overlapped: index into env.object_names, -1 none, -2 table/robot
+    palm_free: jax.Array  # the palm at the same pose overlaps nothing either
     # Physics steps of the attempt that ended with the constraint solver at its iteration
     # limit, and those of the attempt and the settle after it that dropped contacts or
     # constraint rows past MJX-Warp's caps (MJX-Warp; -1 on MJX's JAX implementation, which
@@ -240,7 +241,7 @@ class ClutterEnv:
         self._slot_dofs = np.asarray(self.handles.object_dof)[:, None] + np.arange(6)
         self._execute = ge.make_grasp_executor(self.mx, self.handles, self.schedule)
         self._execute_recorded = ge.make_grasp_executor(self.mx, self.handles, self.schedule, record="qpos")
-        self._pads_free = ge.make_pad_check(self.mx, self.handles, self.schedule)
+        self._gripper_free = ge.make_pad_check(self.mx, self.handles, self.schedule)
         self.intrinsics = camera_lib.Intrinsics().scaled(c.image_width, c.image_height)
         self.T_world_camera = camera_lib.look_down_extrinsics(jnp.array([0.0, 0.0, c.camera_height_m]))
         self.q_home = jnp.asarray(ge.home_configuration())
@@ -573,16 +574,21 @@ class ClutterEnv:
         z = jnp.maximum(pose.position[2] - self.config.grasp_depth_offset_m, self.config.min_grasp_height_m)
         return ge.GraspCommand(pose.position[0], pose.position[1], z, pose.yaw, grasp.width)
 
-    def pads_free(self, state: State, command: ge.GraspCommand, model=None):
-        """-> (bool, int32): whether both pads at ``command``'s pose and opening overlap
-        nothing in ``state``'s scene (ground truth, before any motion;
-        ``grasp_execution.make_pad_check``), and what the deepest overlap is with: the
-        object's index into ``object_names``, -1 for none, -2 for the table or the robot."""
+    def gripper_free(self, state: State, command: ge.GraspCommand, model=None):
+        """-> (pads_free, pads_hit, palm_free): whether both pads at ``command``'s pose and
+        opening overlap nothing in ``state``'s scene (ground truth, before any motion;
+        ``grasp_execution.make_pad_check``), what the deepest pad overlap is with (the
+        object's index into ``object_names``, -1 for none, -2 for the table or the robot),
+        and whether the palm above them overlaps nothing."""
         model = self.world_model(state.slot_object) if model is None else model
-        free, body = self._pads_free(state.data, command, model=model)
+        free, body, palm_free = self._gripper_free(state.data, command, model=model)
         slot_match = body == self._object_body
         hit = jnp.where(jnp.any(slot_match), state.slot_object[jnp.argmax(slot_match)], -2)
-        return free, jnp.where(free, -1, hit).astype(jnp.int32)
+        return free, jnp.where(free, -1, hit).astype(jnp.int32), palm_free
+
+    def pads_free(self, state: State, command: ge.GraspCommand, model=None):
+        """-> (pads_free, pads_hit) of :meth:`gripper_free`."""
+        return self.gripper_free(state, command, model)[:2]
 
     @full_precision
     def execute_grasp(
@@ -605,7 +611,7 @@ class ClutterEnv:
         target_obj = state.slot_object[target]
         command = self.grasp_command(grasp)
         model = self.world_model(state.slot_object)
-        pads_free, pads_hit = self.pads_free(state, command, model)
+        pads_free, pads_hit, palm_free = self.gripper_free(state, command, model)
         execute = self._execute_recorded if record else self._execute
         d_after, info = execute(state.data, command, target, model=model, arm=arm)
         attempted = grasp.valid
@@ -658,6 +664,7 @@ class ClutterEnv:
             tcp=jnp.stack([command.x, command.y, command.z]),
             pads_free=pads_free,
             pads_hit=pads_hit,
+            palm_free=palm_free,
             solver_limit_steps=jnp.where(attempted | (info.solver_limit_steps < 0), info.solver_limit_steps, 0),
             overflow_steps=jnp.where(
                 info.overflow_steps < 0, info.overflow_steps, jnp.where(attempted, info.overflow_steps + settle_overflowed, 0)

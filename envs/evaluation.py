@@ -221,6 +221,7 @@ def trial_rows(episode, env, *, experiment, method, first_scene, seed, setting_i
                     # arm never moved: no valid grasp, no IK solution, undone physics).
                     pads_free=bool(a.pads_free[s, t]) if commanded else None,
                     pads_hit=_object_name(names, a.pads_hit[s, t]) if commanded else None,
+                    palm_free=bool(a.palm_free[s, t]) if commanded else None,
                     # Physics steps whose solver stopped at its iteration limit (MJX-Warp; None
                     # on MJX's JAX implementation, which does not report it).
                     solver_limit_steps=int(a.solver_limit_steps[s, t]) if commanded and a.solver_limit_steps[s, t] >= 0 else None,

@@ -292,15 +292,20 @@ def _deepest_contact(d, dist_if_selected, other_geom, geom_body, *world_args):
 
 
 def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSchedule = GraspSchedule()):
-    """-> ``pads_free(d, command, model=None) -> (bool, int32)``: whether both finger pads,
-    placed at the commanded grasp pose (TCP at ``command``'s x, y, z and yaw, fingers at its
-    opening), overlap nothing (no contact of a pad with a penetration, ``dist < 0``), in the
-    world ``d`` as it is before the descent; and the body id of the deepest overlap's other
-    geom (-1 when free). Ground truth for "was there free space where the fingers go": it
-    reads the simulator's geometry, not the camera. ``d`` is not changed. Pure, jit- and
-    vmap-able; ``model`` as in :func:`make_grasp_executor`."""
+    """-> ``gripper_free(d, command, model=None) -> (pads_free, pads_hit, palm_free)``:
+    with the gripper placed at the commanded grasp pose (TCP at ``command``'s x, y, z and
+    yaw, fingers at its opening) in the world ``d`` as it is before the descent, whether both
+    finger pads overlap nothing (no contact of a pad with a penetration, ``dist < 0``), the
+    body id of the deepest pad overlap's other geom (-1 when free), and whether the palm
+    overlaps nothing. The palm sits ``FINGER_LENGTH_M`` above the finger tips and is wider
+    than any opening: a neighbour taller than that above the grasp height stands in its way
+    though the pads are free, and the force stop reads the palm's contacts as it reads the
+    pads'. Ground truth for "was there free space where the gripper goes": it reads the
+    simulator's geometry, not the camera. ``d`` is not changed. Pure, jit- and vmap-able;
+    ``model`` as in :func:`make_grasp_executor`."""
     pads = jnp.asarray(handles.pad_geoms)
-    gripper_geoms = jnp.asarray(handles.pad_geoms + (handles.palm_geom,))
+    palm = handles.palm_geom
+    gripper_geoms = jnp.asarray(handles.pad_geoms + (palm,))
     geom_body = jnp.asarray(handles.geom_body)
 
     def overlap_dist(g1, g2, dist):
@@ -308,11 +313,16 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
         pad_second = jnp.any(g2 == pads) & ~jnp.any(g1 == gripper_geoms)
         return jnp.where((pad_first | pad_second) & (dist < 0), dist, jnp.inf)
 
+    def palm_overlap(g1, g2, dist):
+        palm_first = (g1 == palm) & ~jnp.any(g2 == gripper_geoms)
+        palm_second = (g2 == palm) & ~jnp.any(g1 == gripper_geoms)
+        return (palm_first | palm_second) & (dist < 0)
+
     def not_the_pad(g1, g2):
         return jnp.where(jnp.any(g1 == pads), g2, g1)
 
     @full_precision
-    def pads_free(d: mjx.Data, command: GraspCommand, model=None):
+    def gripper_free(d: mjx.Data, command: GraspCommand, model=None):
         m = mx if model is None else model
         q_pre, _ = pregrasp_ik(command.x, command.y, command.z, command.yaw, schedule)
         q, _ = topdown_ik(command.x, command.y, command.z, command.yaw, q_pre)
@@ -320,9 +330,10 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
         at_grasp = scene.forward(m, place_arm(d, handles, q, half_open))
         deepest, body = _deepest_contact(at_grasp, overlap_dist, not_the_pad, geom_body)
         free = deepest == jnp.inf
-        return free, jnp.where(free, -1, body).astype(jnp.int32)
+        palm_free = ~contacts.reduce_contacts(at_grasp, palm_overlap, "any")
+        return free, jnp.where(free, -1, body).astype(jnp.int32), palm_free
 
-    return pads_free
+    return gripper_free
 
 
 def make_grasp_executor(

@@ -60,6 +60,7 @@ class Attempts:
     not_visible: jax.Array  # bool: the target was on the table but hidden (not attempted)
     pads_free: jax.Array  # bool: the pads at the commanded pose overlapped nothing (ground truth)
     pads_hit: jax.Array  # int32: what they overlapped, index into env.object_names (-1 none, -2 table)
+    palm_free: jax.Array  # bool: the palm at that pose overlapped nothing either (ground truth)
     grasp_depth: jax.Array  # planned finger-tip depth along the camera axis, metres
     surface_depth: jax.Array  # depth of the target's top, where (u, v) is read, metres
     solver_limit_steps: jax.Array  # int32: physics steps with the solver at its iteration limit (-1: not measured)
@@ -105,6 +106,7 @@ def _record(attempted, slot, obj, info: clutter.StepInfo, grasp, not_visible=Fal
         not_visible=jnp.asarray(not_visible),
         pads_free=info.pads_free,
         pads_hit=info.pads_hit,
+        palm_free=info.palm_free,
         grasp_depth=grasp.depth,
         surface_depth=grasp.surface_depth,
         solver_limit_steps=info.solver_limit_steps,

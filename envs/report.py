@@ -206,11 +206,14 @@ def summarize(rows: list[dict], protocol: str, object_names) -> dict:
             if overflow:
                 entry["overflow"] = overflow
             if entry["pads_checked"]:
-                # Was the obstacle under a pad before the descent (planner or perception) or did
-                # it arrive during it (pushed, physics)?
+                # Was the obstacle under a pad before the descent (planner or perception), under
+                # the palm above free pads (a neighbour taller than the fingers reach: no pad
+                # tile sees it), or did it arrive during the descent (pushed, physics)? Rows
+                # without the palm check (runs before it) count their palm cases as arrived.
                 entry["blocked_pads_free"] = {
                     "obstacle_there": sum(r.get("pads_free") is False for r in blocked),
-                    "obstacle_arrived": sum(r.get("pads_free") is True for r in blocked),
+                    "palm_obstacle_there": sum(r.get("pads_free") is True and r.get("palm_free") is False for r in blocked),
+                    "obstacle_arrived": sum(r.get("pads_free") is True and r.get("palm_free") is not False for r in blocked),
                 }
                 entry["failures_pads_not_free"] = sum((not r["success"]) and r.get("pads_free") is False for r in good)
                 hit = Counter(r.get("pads_hit") or "?" for r in good if r.get("pads_free") is False)

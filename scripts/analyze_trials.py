@@ -118,12 +118,14 @@ def main():
         if checked:
             fails = [r for r in checked if not r["success"]]
             occupied = [r for r in fails if r["pads_free"] is False]
-            arrived = [r for r in checked if r["reason"] == "blocked" and r["pads_free"]]
+            pads_free_blocked = [r for r in checked if r["reason"] == "blocked" and r["pads_free"]]
+            palm = [r for r in pads_free_blocked if r.get("palm_free") is False]
             hit = collections.Counter(r.get("pads_hit") or "?" for r in occupied)
             heights = {o: 1000 * objects.OBJECTS[o].height_m for o in hit if o in objects.OBJECTS}
             print(f"   pads free before the descent: {100 * np.mean([r['pads_free'] for r in checked]):.1f}% of {len(checked)}; "
                   f"failures with a pad on something: {len(occupied)} of {len(fails)} "
-                  f"({100 * len(occupied) / max(len(fails), 1):.0f}%); blocked with pads free: {len(arrived)}")
+                  f"({100 * len(occupied) / max(len(fails), 1):.0f}%); blocked with pads free: {len(pads_free_blocked)}, "
+                  f"{len(palm)} of them with the palm on something")
             print("   a pad overlapped (count, object height mm):",
                   ", ".join(f"{o} {c}" + (f" ({heights[o]:.0f})" if o in heights else "") for o, c in hit.most_common()))
         for obj in a.objects:

@@ -212,20 +212,31 @@ def test_full_cycle_success_removes_the_object(cycle_results):
 def test_pads_free_sees_a_known_obstacle_under_one_pad():
     """A 50 mm red block at the origin, a green box 12 mm beside it along +x. Closing along
     x at a 70 mm opening, the right pad (37-44 mm out) lands in the box; closing along y
-    both pads land on the table. (An exp1 env: its slots carry fewer template geoms, so the
-    collision program compiles faster.)"""
+    both pads land on the table. A 101 mm soup can 50 mm beside the block along +y is clear
+    of both pads but stands under the palm (110 x 60 mm, its underside 45 mm above the
+    finger tips) when the tips are 20 mm high, not when they are 70 mm high. (An exp1 env:
+    its slots carry fewer template geoms, so the collision program compiles faster.)"""
     env = envs.make("ur5_clutter", object_set="exp1", num_objects=5, image_width=64, image_height=48)
     names = list(env.object_names)
-    slot_object = np.array([names.index(n) for n in ("red_block", "green_box", "apple", "plum", "board_eraser")])
+    slot_object = np.array([names.index(n) for n in ("red_block", "green_box", "apple", "plum", "tomato_soup_can")])
     poses = np.array([[0.0, 0.0, 0.0], [0.025 + 0.012 + 0.045, 0.0, 0.0], [-0.15, 0.1, 0.0], [-0.15, -0.1, 0.0], [0.1, -0.11, 0.0]])
-    # One program for the three questions (arranging and checking both run MJX's collision
+    # One program for every question (arranging and checking both run MJX's collision
     # detection: compiled together, it is compiled once).
-    check = scene.jit(lambda p, yaw: env.pads_free(env.arrange(slot_object, p), ge.GraspCommand(0.0, 0.0, 0.02, yaw, 0.07)))
-    free, hit = check(poses, 0.0)
-    assert not bool(free) and names[int(hit)] == "green_box"
-    free, hit = check(poses, np.pi / 2)
-    assert bool(free) and int(hit) == -1
+    check = scene.jit(
+        lambda p, yaw, z: env.gripper_free(env.arrange(slot_object, p), ge.GraspCommand(0.0, 0.0, z, yaw, 0.07))
+    )
+    free, hit, palm_free = check(poses, 0.0, 0.02)
+    assert not bool(free) and names[int(hit)] == "green_box" and bool(palm_free)
+    free, hit, palm_free = check(poses, np.pi / 2, 0.02)
+    assert bool(free) and int(hit) == -1 and bool(palm_free)
     # Without the box the same x grasp is free: it was the box, not the block or the table.
     away = poses.copy()
     away[1] = [0.1, 0.11, 0.0]
-    assert bool(check(away, 0.0)[0])
+    assert bool(check(away, 0.0, 0.02)[0])
+    # The can beside the block: pads free, the palm on the can; 50 mm higher the palm clears it.
+    can_beside = away.copy()
+    can_beside[4] = [0.0, 0.05, 0.0]
+    free, hit, palm_free = check(can_beside, 0.0, 0.02)
+    assert bool(free) and int(hit) == -1 and not bool(palm_free)
+    free, _, palm_free = check(can_beside, 0.0, 0.07)
+    assert bool(free) and bool(palm_free)

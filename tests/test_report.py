@@ -70,9 +70,17 @@ def test_summary_macro_rate_pairs_and_pad_checks():
     pair = summary["paired"]["exp2"]["idt-maf"]
     assert pair["difference"] == pytest.approx(12 / 18 - 6 / 18) and pair["scenes"] == 6
     assert pair["ci95"][0] <= pair["difference"] <= pair["ci95"][1]
-    # Pad check: failures at attempt 1 had pads_free True (t odd): the obstacle arrived.
-    assert e["pads_checked"] == 18 and e["blocked_pads_free"] == {"obstacle_there": 0, "obstacle_arrived": 6}
+    # Pad check: failures at attempt 1 had pads_free True (t odd) and no palm check (rows
+    # of runs before it): the obstacle arrived.
+    assert e["pads_checked"] == 18
+    assert e["blocked_pads_free"] == {"obstacle_there": 0, "palm_obstacle_there": 0, "obstacle_arrived": 6}
     assert summary["experiments"]["exp2"]["maf"]["blocked_pads_free"]["obstacle_there"] == 6
+    # The same failures with the palm on something at the commanded pose in even scenes.
+    for r in idt:
+        if r["pads_free"] and not r["success"]:
+            r["palm_free"] = r["scene"] % 2 == 1
+    split = report.summarize(idt + maf, "paper", ("apple", "banana"))["experiments"]["exp2"]["idt"]["blocked_pads_free"]
+    assert split == {"obstacle_there": 0, "palm_obstacle_there": 3, "obstacle_arrived": 3}
 
 
 def test_solver_limit_counts_only_rows_that_measured_it():
