@@ -5,9 +5,13 @@ settled scenes: ``camera_caster="mjx"`` (``mjx.ray``), ``"slots"`` and ``"culled
     python bench/bench_raycast.py                        # GPU sizes: 1024 worlds, 320 x 240
     python bench/bench_raycast.py --worlds 8 --width 160 --height 120    # a CPU run
 
-Scenes: ``--worlds`` five-object exp2 scenes, reset one after another (``lax.map``: a
-vmapped MJX reset compiles for minutes on a CPU), then both casters render all of them in
-one vmapped ``observe`` call, ``--ray_chunks`` passes each. Timing: the two casters
+Scenes: ``--worlds`` five-object exp2 scenes, reset ``--reset_batch`` at a time
+(``lax.map`` over vmapped batches; default all at once on a GPU, one after another on a CPU,
+where a vmapped MJX reset compiles for minutes: on a GPU, one world at a time settles 1024
+scenes slower than a device call's time limit), then every caster renders all of them in
+one vmapped ``observe`` call, ``--ray_chunks`` passes each (8 by default: 1024 worlds x
+76,800 rays against every seen geom in one pass would ask for ~57 GB). Each phase prints a
+line as it ends, so a run stopped by a time limit still says how far it came. Timing: the two casters
 alternate, ``--reps`` times each, and the table gives medians and the median of the paired
 ratios (a shared machine's load hits both alike). The images are compared too: the largest
 depth difference and the count of segmentation pixels that differ. Prints one table last;
@@ -34,7 +38,8 @@ def main():
     ap.add_argument("--worlds", type=int, default=1024)
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
-    ap.add_argument("--ray_chunks", type=int, default=1)
+    ap.add_argument("--ray_chunks", type=int, default=8)
+    ap.add_argument("--reset_batch", type=int, default=0, help="worlds reset per vmapped batch (0: all on a GPU, 1 on a CPU)")
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--out", default="")
     a = ap.parse_args()
@@ -43,9 +48,21 @@ def main():
     env = casters["mjx"]
     mask = env.object_mask("exp2")
     keys = jax.random.split(jax.random.PRNGKey(0), a.worlds)
+    batch = a.reset_batch or (a.worlds if jax.default_backend() == "gpu" else 1)
+    if a.worlds % batch:
+        raise SystemExit(f"--reset_batch {batch} must divide --worlds {a.worlds}")
+
+    def reset_all(keys):
+        if batch == 1:  # no vmap at all: a vmapped reset compiles slowly on a CPU
+            return jax.lax.map(lambda k: env.reset(k, mask), keys)
+        # lax.map's own batch_size reshapes with -1, which fails on the Data's empty leaves.
+        batched = jax.lax.map(jax.vmap(lambda k: env.reset(k, mask)), keys.reshape((-1, batch) + keys.shape[1:]))
+        return jax.tree.map(lambda x: x.reshape((a.worlds,) + x.shape[2:]), batched)
+
     t = time.perf_counter()
-    states = jax.block_until_ready(jax.jit(lambda k: jax.lax.map(lambda kk: env.reset(kk, mask), k))(keys))
+    states = jax.block_until_ready(jax.jit(reset_all)(keys))
     reset_s = time.perf_counter() - t
+    print(f"reset {a.worlds} scenes ({batch} per batch): {reset_s:.1f} s, compilation included", flush=True)
 
     observe, compile_s, images = {}, {}, {}
     for name, e in casters.items():
@@ -54,6 +71,7 @@ def main():
         observe[name] = f.lower(states).compile()
         compile_s[name] = time.perf_counter() - t
         images[name] = jax.block_until_ready(observe[name](states))
+        print(f"{name}: compiled in {compile_s[name]:.1f} s", flush=True)
 
     times = {name: [] for name in casters}
     for _ in range(a.reps):
