@@ -1,4 +1,4 @@
-"""Depth + segmentation images per second of the clutter env's two ray casters on the same
+"""Depth + segmentation images per second of the clutter env's three ray casters on the same
 settled scenes: ``camera_caster="mjx"`` (``mjx.ray``), ``"slots"`` and ``"culled"``
 (``envs/raycast.py``).
 
@@ -7,12 +7,12 @@ settled scenes: ``camera_caster="mjx"`` (``mjx.ray``), ``"slots"`` and ``"culled
 
 Scenes: ``--worlds`` five-object exp2 scenes, reset ``--reset_batch`` at a time
 (``lax.map`` over vmapped batches; default all at once on a GPU, one after another on a CPU,
-where a vmapped MJX reset compiles for minutes: on a GPU, one world at a time settles 1024
-scenes slower than a device call's time limit), then every caster renders all of them in
+where a vmapped MJX reset compiles for minutes; on an H100, 1024 worlds reset one at a
+time had printed nothing after 110 s), then every caster renders all of them in
 one vmapped ``observe`` call, ``--ray_chunks`` passes each (8 by default: 1024 worlds x
 76,800 rays against every seen geom in one pass would ask for ~57 GB). Each phase prints a
-line as it ends, so a run stopped by a time limit still says how far it came. Timing: the two casters
-alternate, ``--reps`` times each, and the table gives medians and the median of the paired
+line as it ends, so a run stopped by a time limit still says how far it came. Timing: the
+casters alternate, ``--reps`` times each, and the table gives medians and the median of the paired
 ratios (a shared machine's load hits both alike). The images are compared too: the largest
 depth difference and the count of segmentation pixels that differ. Prints one table last;
 ``--out FILE`` also writes it as JSON.

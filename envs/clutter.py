@@ -180,7 +180,7 @@ WARP_MODULES = ("warp", "mujoco.mjx.third_party.mujoco_warp")
 
 def warp_available() -> bool:
     """Whether MJX's Warp implementation can be imported: warp-lang and the copy of MuJoCo
-    Warp that mujoco-mjx ships inside its package (mujoco-mjx >= 3.3 has no top-level
+    Warp that mujoco-mjx ships inside its package (mujoco-mjx 4.2 has no top-level
     ``mujoco_warp``). Looked up, not imported: importing warp costs seconds."""
     import importlib.util
 
