@@ -23,10 +23,11 @@ FINGER_LENGTH_M = 0.045  # along the approach axis
 TCP_OFFSET_M = 0.15  # flange -> between the finger tips
 # What the planner needs to know of this gripper (planner.PlannerConfig's field names): its
 # defaults are these values, so a planner used without the env plans for the same gripper.
-PLANNER_FIELDS = dict(
-    gripper_stroke_m=STROKE_M, finger_width_m=PAD_WIDTH_M, finger_thickness_m=PAD_THICKNESS_M, finger_length_m=FINGER_LENGTH_M
-)
 PALM_HALF_SIZE = (0.055, 0.03, (TCP_OFFSET_M - FINGER_LENGTH_M) / 2)
+PLANNER_FIELDS = dict(
+    gripper_stroke_m=STROKE_M, finger_width_m=PAD_WIDTH_M, finger_thickness_m=PAD_THICKNESS_M, finger_length_m=FINGER_LENGTH_M,
+    palm_length_m=2 * PALM_HALF_SIZE[0], palm_width_m=2 * PALM_HALF_SIZE[1],
+)
 PALM_MASS_KG = 0.9  # the 2F-85 weighs about 0.9 kg
 FINGER_MASS_KG = 0.05
 # Commanded half-opening when closing: past fully closed, so a thin object is still

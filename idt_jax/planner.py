@@ -155,6 +155,14 @@ class PlannerConfig:
       max_stride: the largest sampling stride (a power of two); an object that does not fit
         ``window_px * max_stride`` pixels is ``larger_than_window``.
       background_quantile: quantile of the valid depths taken as the table depth.
+      palm_check: beyond the paper (off for its methods): the finishing step also keeps the
+        gripper's palm clear. The palm (``palm_length_m`` along the closing line,
+        ``palm_width_m`` across, centred on the grasp point) hangs ``finger_length_m`` above
+        the finger tips; a closing direction whose palm footprint holds a window sample
+        taller than that is avoided when another candidate direction fits (the tile's free
+        alternatives), and kept when none does. Samples outside the planner's window are
+        not seen.
+      palm_length_m, palm_width_m: the palm's footprint (Robotiq 2F-85-like: 110 x 60 mm).
     """
 
     intrinsics: Intrinsics = Intrinsics()
@@ -179,10 +187,14 @@ class PlannerConfig:
     window_px: int = 128
     max_stride: int = 4
     background_quantile: float = 0.9
+    palm_check: bool = False
+    palm_length_m: float = 0.11
+    palm_width_m: float = 0.06
 
     def __post_init__(self):
         _check_intrinsics(self.intrinsics)
-        positive = ("n_div_px", "piece_gap_px", "margin_m", "gripper_stroke_m", "finger_width_m", "window_px")
+        positive = ("n_div_px", "piece_gap_px", "margin_m", "gripper_stroke_m", "finger_width_m", "window_px",
+                    "palm_length_m", "palm_width_m")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
@@ -509,6 +521,12 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     chord_lo, chord_hi = jax.vmap(lambda a: _strip_chord(xs, ys, m_w, center_m, a, half_pad_m, m_per_sample))(candidates)
     extents = chord_hi - chord_lo
     fits = allowed & (extents < config.gripper_stroke_m)
+    grasp_depth = finger_tip_depth(top_depth, background, config)
+    if config.palm_check:  # static: the paper's methods compile without it
+        palm_free = jax.vmap(
+            lambda a, lo, hi: _palm_free(xs, ys, d_w, ok_w, center_m, a, 0.5 * (lo + hi), grasp_depth, config)
+        )(candidates, chord_lo, chord_hi)
+        fits = jnp.where(jnp.any(fits & palm_free), fits & palm_free, fits)
     turn = jnp.abs(camera_lib.wrap_half_pi(candidates - angle))
     choice = jnp.argmin(jnp.where(fits, turn, jnp.inf))
     angle = candidates[choice]
@@ -520,7 +538,6 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     shift_m = 0.5 * (chord_lo[choice] + chord_hi[choice])
     closing_uv = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
     center = c + (center_m + shift_m * closing_uv) * f / top_depth
-    grasp_depth = finger_tip_depth(top_depth, background, config)
 
     no_free = (background - p.tile_reference) > config.obstacle_threshold_m  # pca: reference = background
     no_window_depth = ~jnp.any(p.member & ok_w)
@@ -562,6 +579,22 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
         reason=reason,
         free_ratio=finite(win.geometry.free_ratio),
     )
+
+
+def _palm_free(xs, ys, depth, ok, center_m, angle, shift_m, grasp_depth, config: PlannerConfig):
+    """Whether no valid window sample inside the palm's footprint stands above the palm's
+    underside, ``finger_length_m`` above the finger tips (``grasp_depth`` along the camera
+    axis), with the grasp point ``shift_m`` along the closing line from ``center_m``
+    (camera x, y at the top's depth, metres). ``xs``, ``ys``: every sample back-projected
+    with its own depth; ``angle``: the closing direction in the image (u right, v down)."""
+    closing = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
+    grasp_xy = center_m + shift_m * closing
+    dx, dy = xs - grasp_xy[0], ys - grasp_xy[1]
+    along = dx * closing[0] + dy * closing[1]
+    across = -dx * closing[1] + dy * closing[0]
+    under = (jnp.abs(along) <= 0.5 * config.palm_length_m) & (jnp.abs(across) <= 0.5 * config.palm_width_m)
+    taller = depth < grasp_depth - config.finger_length_m
+    return ~jnp.any(ok & under & taller)
 
 
 def _footprint_centroid(win: Window, xs, ys, top_depth, k: Intrinsics):

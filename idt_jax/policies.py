@@ -102,6 +102,16 @@ for _method in planner.METHODS:
     register(_method)(lambda context, _m=_method: planner_policy(_m, context))
 
 
+def _with_palm_check(context: PolicyContext) -> PolicyContext:
+    return dataclasses.replace(context, planner_config=dataclasses.replace(context.planner_config, palm_check=True))
+
+
+# Beyond the paper: the same planners keeping the gripper's palm clear of taller neighbours
+# (planner.PlannerConfig.palm_check), candidates for idt_plus's selection (docs/results.md).
+for _method in ("idt", "idt_plus"):
+    register(f"{_method}_palm")(lambda context, _m=_method: planner_policy(_m, _with_palm_check(context)))
+
+
 @register("ggcnn")
 def dense_policy(context: PolicyContext, model: dense.DenseModel | None = None) -> Policy:
     """The dense network (``idt_jax/dense.py``, shipped weights unless ``model`` is given):

@@ -629,3 +629,57 @@ def test_idt_plus_is_a_policy_that_plans_on_the_synthetic_scene():
     policy = policies.make("idt_plus", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
     g = jax.jit(policy)(jnp.asarray(depth), jnp.asarray(seg), jax.random.PRNGKey(0))
     assert bool(g.valid) and int(seg[int(round(float(g.v))), int(round(float(g.u)))]) > 0
+
+
+def palm_holds_taller_sample(depth, grasp, cfg):
+    """NumPy reference of the palm check: back-project every pixel with its own depth, put
+    the palm's footprint (cfg.palm_length_m along the closing line, palm_width_m across) on
+    the grasp point at the top's depth, and ask whether a pixel inside stands above the
+    palm's underside (finger_length_m above the finger tips)."""
+    k = cfg.intrinsics
+    x = (UU - k.cx) * depth / k.fx
+    y = (VV - k.cy) * depth / k.fy
+    gx = (float(grasp.u) - k.cx) * float(grasp.surface_depth) / k.fx
+    gy = (float(grasp.v) - k.cy) * float(grasp.surface_depth) / k.fy
+    a = float(grasp.angle)
+    along = (x - gx) * math.cos(a) - (y - gy) * math.sin(a)
+    across = (x - gx) * math.sin(a) + (y - gy) * math.cos(a)
+    under = (np.abs(along) <= cfg.palm_length_m / 2) & (np.abs(across) <= cfg.palm_width_m / 2)
+    return bool(np.any(under & (depth > 0) & (depth < float(grasp.depth) - cfg.finger_length_m)))
+
+
+@pytest.mark.parametrize("method", ["idt", "idt_plus"])
+def test_palm_check_turns_the_gripper_away_from_a_taller_neighbour(method):
+    """A 50 mm box, 39 x 72 mm (closed across its 39 mm), and a 100 mm neighbour 45 mm
+    from its axis along the closing line: beyond the tile's ring and the pads, inside the
+    110 mm palm. Without the palm check the planner closes towards the neighbour and the
+    palm would land on it; with it, the planner turns 90 degrees (the 72 mm chord fits the
+    stroke) and the palm is clear. Without the neighbour both plan the same grasp."""
+    import dataclasses
+
+    target = (np.abs(UU - 320) < 22) & (np.abs(VV - 240) < 40)
+    scene = np.full((H, W), TABLE)
+    scene[target] = TOP
+    crowded = scene.copy()
+    crowded[(UU >= 320 + 56) & (UU < 320 + 110) & (np.abs(VV - 240) < 60)] = TABLE - 0.10
+    checked = dataclasses.replace(CFG, palm_check=True)
+    plain_g = planner.plan_grasp(crowded, target, method=method, config=CFG)
+    palm_g = planner.plan_grasp(crowded, target, method=method, config=checked)
+    assert bool(plain_g.valid) and bool(palm_g.valid)
+    assert abs(math.degrees(float(plain_g.angle))) < 1.0 and palm_holds_taller_sample(crowded, plain_g, CFG)
+    assert abs(abs(math.degrees(float(palm_g.angle))) - 90.0) < 1.0 and not palm_holds_taller_sample(crowded, palm_g, CFG)
+    assert float(palm_g.width) > 0.072 and float(palm_g.depth) == pytest.approx(float(plain_g.depth))
+    alone_plain = planner.plan_grasp(scene, target, method=method, config=CFG)
+    alone_palm = planner.plan_grasp(scene, target, method=method, config=checked)
+    for field in ("u", "v", "angle", "width", "depth", "valid", "reason"):
+        assert np.asarray(getattr(alone_palm, field)) == np.asarray(getattr(alone_plain, field)), field
+
+
+def test_palm_policies_are_registered_and_turn_the_palm_check_on():
+    from idt_jax import policies
+
+    assert {"idt_palm", "idt_plus_palm"} <= set(policies.names())
+    context = policies.PolicyContext(CFG, max_objects=5)
+    assert policies._with_palm_check(context).planner_config.palm_check and not context.planner_config.palm_check
+    with pytest.raises(ValueError, match="palm_width_m must be > 0"):
+        PlannerConfig(palm_width_m=0.0)
