@@ -304,19 +304,21 @@ def make_pad_check(mx: mjx.Model, handles: scene.SceneHandles, schedule: GraspSc
     simulator's geometry, not the camera. ``d`` is not changed. Pure, jit- and vmap-able;
     ``model`` as in :func:`make_grasp_executor`."""
     pads = jnp.asarray(handles.pad_geoms)
-    palm = handles.palm_geom
-    gripper_geoms = jnp.asarray(handles.pad_geoms + (palm,))
+    palm = jnp.asarray((handles.palm_geom,))
+    gripper_geoms = jnp.asarray(handles.pad_geoms + (handles.palm_geom,))
     geom_body = jnp.asarray(handles.geom_body)
 
+    def penetrates(geoms, g1, g2, dist):
+        """A contact of one of ``geoms`` with a geom outside the gripper, penetrating."""
+        first = jnp.any(g1 == geoms) & ~jnp.any(g2 == gripper_geoms)
+        second = jnp.any(g2 == geoms) & ~jnp.any(g1 == gripper_geoms)
+        return (first | second) & (dist < 0)
+
     def overlap_dist(g1, g2, dist):
-        pad_first = jnp.any(g1 == pads) & ~jnp.any(g2 == gripper_geoms)
-        pad_second = jnp.any(g2 == pads) & ~jnp.any(g1 == gripper_geoms)
-        return jnp.where((pad_first | pad_second) & (dist < 0), dist, jnp.inf)
+        return jnp.where(penetrates(pads, g1, g2, dist), dist, jnp.inf)
 
     def palm_overlap(g1, g2, dist):
-        palm_first = (g1 == palm) & ~jnp.any(g2 == gripper_geoms)
-        palm_second = (g2 == palm) & ~jnp.any(g1 == gripper_geoms)
-        return (palm_first | palm_second) & (dist < 0)
+        return penetrates(palm, g1, g2, dist)
 
     def not_the_pad(g1, g2):
         return jnp.where(jnp.any(g1 == pads), g2, g1)

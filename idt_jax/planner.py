@@ -536,8 +536,7 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     # the middle of the chord, so that each pad lands clearance / 2 outside the object. (An
     # opening of extent + clearance about a point off that middle puts a pad on the object.)
     shift_m = 0.5 * (chord_lo[choice] + chord_hi[choice])
-    closing_uv = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
-    center = c + (center_m + shift_m * closing_uv) * f / top_depth
+    center = c + (center_m + shift_m * _closing_direction(angle)) * f / top_depth
 
     no_free = (background - p.tile_reference) > config.obstacle_threshold_m  # pca: reference = background
     no_window_depth = ~jnp.any(p.member & ok_w)
@@ -587,11 +586,7 @@ def _palm_free(xs, ys, depth, ok, center_m, angle, shift_m, grasp_depth, config:
     axis), with the grasp point ``shift_m`` along the closing line from ``center_m``
     (camera x, y at the top's depth, metres). ``xs``, ``ys``: every sample back-projected
     with its own depth; ``angle``: the closing direction in the image (u right, v down)."""
-    closing = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
-    grasp_xy = center_m + shift_m * closing
-    dx, dy = xs - grasp_xy[0], ys - grasp_xy[1]
-    along = dx * closing[0] + dy * closing[1]
-    across = -dx * closing[1] + dy * closing[0]
+    along, across = _line_frame(xs, ys, center_m + shift_m * _closing_direction(angle), angle)
     under = (jnp.abs(along) <= 0.5 * config.palm_length_m) & (jnp.abs(across) <= 0.5 * config.palm_width_m)
     taller = depth < grasp_depth - config.finger_length_m
     return ~jnp.any(ok & under & taller)
@@ -610,6 +605,19 @@ def _footprint_centroid(win: Window, xs, ys, top_depth, k: Intrinsics):
     return jnp.stack([jnp.sum(jnp.where(marked, win.us, 0.0)), jnp.sum(jnp.where(marked, win.vs, 0.0))]) / n
 
 
+def _closing_direction(angle):
+    """(2,) unit vector of the closing line at image ``angle`` (u right, v down)."""
+    return jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
+
+
+def _line_frame(xs, ys, point, angle):
+    """Coordinates of the points (``xs``, ``ys``) along and across the closing line through
+    ``point`` at image ``angle`` (same units as the inputs)."""
+    d = _closing_direction(angle)
+    du, dv = xs - point[0], ys - point[1]
+    return du * d[0] + dv * d[1], -du * d[1] + dv * d[0]
+
+
 def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
     """The object's chord along the line through ``center`` at image ``angle``: where its
     mask points within ``half_width`` of that line (the finger pads' footprint) begin and
@@ -619,10 +627,7 @@ def _strip_chord(xs, ys, mask, center, angle, half_width, pixel_size):
     each pixel's own depth), so the side walls a perspective camera sees of a tall object
     land where the walls are instead of widening the object; half of ``pixel_size``
     (metres) is added at each end for the width of the end pixels."""
-    d = jnp.stack([jnp.cos(angle), -jnp.sin(angle)])
-    du, dv = xs - center[0], ys - center[1]
-    along = du * d[0] + dv * d[1]
-    across = -du * d[1] + dv * d[0]
+    along, across = _line_frame(xs, ys, center, angle)
     sel = mask & (jnp.abs(across) <= half_width)
     lo, hi = masked_min_max(along, sel)
     some = jnp.any(sel)
