@@ -144,3 +144,30 @@ def test_compare_runs_shows_a_method_without_counted_attempts_as_missing(tmp_pat
     assert body["**total**"].startswith("| **total** | 50.0 / - |")
     assert body["macro"].startswith("| macro | 50.0 / - |")
     assert body["paired"].startswith("| paired | idt-pca - |")
+
+
+def selection_summary(pairs, methods):
+    """A summary's ``paired`` block: pairs = {experiment: {candidate: candidate - idt}}."""
+    paired = {e: {f"idt-{m}": {"difference": -d, "ci95": [0, 0], "scenes": 10} for m, d in cands.items()}
+              for e, cands in pairs.items()}
+    return {"paired": paired, "config": {"methods": ["idt", *methods]}}
+
+
+def test_select_variant_takes_the_best_mean_over_experiments_and_the_earlier_on_ties():
+    select = script("select_variant")
+    # idt_plus: exp1 +0.10, exp2 -0.06 (mean +0.02); idt_palm +0.04, +0.04 (mean +0.04).
+    s = selection_summary({"exp1": {"idt_plus": 0.10, "idt_palm": 0.04}, "exp2": {"idt_plus": -0.06, "idt_palm": 0.04}},
+                          ["idt_plus", "idt_palm"])
+    winner, means = select.choose(s, "idt")
+    assert winner == "idt_palm" and means["idt_plus"] == pytest.approx(0.02)
+    # A tie goes to the candidate listed first; a winner below zero is still chosen.
+    tie = selection_summary({"exp1": {"b": -0.01, "a": -0.01}}, ["a", "b"])
+    assert select.choose(tie, "idt")[0] == "a"
+
+
+def test_select_variant_refuses_a_run_without_the_reference_or_an_experiment():
+    select = script("select_variant")
+    with pytest.raises(ValueError, match="no paired differences"):
+        select.choose(selection_summary({"exp1": {"a": 0.1}}, ["a"]), "pca")
+    with pytest.raises(ValueError, match="exp2"):
+        select.choose(selection_summary({"exp1": {"a": 0.1, "b": 0.0}, "exp2": {"b": 0.0}}, ["a", "b"]), "idt")
