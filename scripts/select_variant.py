@@ -24,20 +24,24 @@ import sys
 
 def paired_differences(summary: dict, reference: str) -> dict:
     """-> {candidate: {experiment: candidate - reference success rate}} from a summary's
-    ``paired`` block (keys ``"<reference>-<candidate>"``, difference = reference - candidate)."""
+    ``paired`` block (keys ``"<reference>-<candidate>"``, difference = reference - candidate);
+    ValueError for a pair with no shared scene (``difference`` None: nothing to compare)."""
     out = {}
     for experiment, pairs in summary["paired"].items():
         for key, pair in pairs.items():
             first, _, candidate = key.partition("-")
             if first != reference or not candidate:
                 continue
+            if pair["difference"] is None:
+                raise ValueError(f"{key} in {experiment} has no scene both methods attempted")
             out.setdefault(candidate, {})[experiment] = -float(pair["difference"])
     return out
 
 
-def choose(summary: dict, reference: str) -> tuple[str, dict]:
-    """-> (winner, {candidate: mean difference}) by the rule above; ValueError when the
-    summary pairs no candidate with ``reference`` or a candidate misses an experiment."""
+def choose(summary: dict, reference: str) -> tuple[str, dict, dict]:
+    """-> (winner, {candidate: mean difference}, :func:`paired_differences`) by the rule
+    above; ValueError when the summary pairs no candidate with ``reference`` or a candidate
+    misses an experiment."""
     diffs = paired_differences(summary, reference)
     if not diffs:
         raise ValueError(f"no paired differences against {reference!r} in the summary (is it the first method?)")
@@ -51,7 +55,7 @@ def choose(summary: dict, reference: str) -> tuple[str, dict]:
         means[candidate] = sum(diffs[candidate][e] for e in experiments) / len(experiments)
     best = max(means.values())
     winner = next(m for m, v in means.items() if v == best)  # first in method order among ties
-    return winner, means
+    return winner, means, diffs
 
 
 def main(argv=None):
@@ -62,10 +66,9 @@ def main(argv=None):
     with open(os.path.join(a.workdir, "summary.json")) as f:
         summary = json.load(f)
     try:
-        winner, means = choose(summary, a.reference)
+        winner, means, diffs = choose(summary, a.reference)
     except ValueError as e:
         raise SystemExit(f"select_variant: {e}")
-    diffs = paired_differences(summary, a.reference)
     for m, v in means.items():
         per = ", ".join(f"{e} {100 * d:+.1f}" for e, d in sorted(diffs[m].items()))
         print(f"{m}: mean {100 * v:+.2f} points against {a.reference} ({per})")

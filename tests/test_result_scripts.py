@@ -158,7 +158,7 @@ def test_select_variant_takes_the_best_mean_over_experiments_and_the_earlier_on_
     # idt_plus: exp1 +0.10, exp2 -0.06 (mean +0.02); idt_palm +0.04, +0.04 (mean +0.04).
     s = selection_summary({"exp1": {"idt_plus": 0.10, "idt_palm": 0.04}, "exp2": {"idt_plus": -0.06, "idt_palm": 0.04}},
                           ["idt_plus", "idt_palm"])
-    winner, means = select.choose(s, "idt")
+    winner, means, _ = select.choose(s, "idt")
     assert winner == "idt_palm" and means["idt_plus"] == pytest.approx(0.02)
     # A tie goes to the candidate listed first; a winner below zero is still chosen.
     tie = selection_summary({"exp1": {"b": -0.01, "a": -0.01}}, ["a", "b"])
@@ -171,3 +171,8 @@ def test_select_variant_refuses_a_run_without_the_reference_or_an_experiment():
         select.choose(selection_summary({"exp1": {"a": 0.1}}, ["a"]), "pca")
     with pytest.raises(ValueError, match="exp2"):
         select.choose(selection_summary({"exp1": {"a": 0.1, "b": 0.0}, "exp2": {"b": 0.0}}, ["a", "b"]), "idt")
+    # A pair with no shared scene (report writes difference None) is refused, not read as a number.
+    empty = selection_summary({"exp1": {"a": 0.1}}, ["a"])
+    empty["paired"]["exp1"]["idt-a"]["difference"] = None
+    with pytest.raises(ValueError, match="no scene both methods attempted"):
+        select.choose(empty, "idt")
