@@ -41,8 +41,7 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    from envs import clutter
     from idt_jax import config_check
 
-    config_check.exit_on_unknown_override(schemas={"env": clutter.default_config()})
+    config_check.exit_on_unknown_override()
     app.run(main)

@@ -10,5 +10,5 @@ from configs import eval_paper
 def get_config():
     c = eval_paper.get_config()
     c.workdir = "workdirs/eval_paper_realsense"
-    c.env.depth_model = {"enabled": True}
+    c.env.depth_model.enabled = True  # the group keeps its other fields: each can be set on the command line
     return c

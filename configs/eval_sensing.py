@@ -31,6 +31,8 @@ def get_config(axis: str = "noise"):
     c = eval_paper.get_config()
     c.workdir = f"workdirs/eval_sensing_{axis}"
     c.scenes = 500
-    c.env[group] = {"enabled": True, **({"miss_area_px": 400} if axis == "miss" else {})}
+    c.env[group].enabled = True  # the group keeps its other fields: each can be set on the command line
+    if axis == "miss":
+        c.env[group].miss_area_px = 400
     c.sweep = tuple({group: {field: level}} for level in levels)
     return c

@@ -65,9 +65,12 @@ def default_config() -> ml_collections.ConfigDict:
     # every attempt's motion).
     c.videos = 0
     c.video_size = (320, 240)  # (width, height) pixels of each of a clip's two views
-    # Clutter env overrides (envs.clutter.default_config); object_set is set to the union
-    # of the experiments' sets.
-    c.env = ml_collections.ConfigDict(type_safe=False)
+    # The clutter env's options (envs.clutter.default_config), every one of them, so that a
+    # command line can set any (``--config.env.camera_caster=culled``): ml_collections'
+    # flags only set fields the config holds. object_set is left out: the run sets it to the
+    # union of the experiments' sets.
+    c.env = clutter.default_config()
+    del c.env["object_set"]
     # A sweep: a tuple of env-override dicts, one evaluation (and summary row) per entry.
     c.sweep = ()
     return ml_collections.ConfigDict(c, type_safe=False)

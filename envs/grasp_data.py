@@ -45,8 +45,10 @@ PROPOSALS = ("planner", "jittered", "random")
 
 def default_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict()
-    # Clutter env overrides (envs.clutter.default_config).
-    c.env = ml_collections.ConfigDict(dict(object_set="exp2"), type_safe=False)
+    # The clutter env's options, every one of them (envs.clutter.default_config), so that a
+    # command line can set any (``--config.data.env.camera_caster=culled``).
+    c.env = clutter.default_config()
+    c.env.object_set = "exp2"
     c.scenes = 256
     c.attempts_per_scene = 4
     c.mix = (0.25, 0.25, 0.5)  # planner, jittered, random

@@ -26,12 +26,12 @@ def _known(node):
     return sorted(node.keys()) if isinstance(node, (ml_collections.ConfigDict, dict)) else []
 
 
-def unknown_override(argv, schemas=None, flag="config") -> str | None:
+def unknown_override(argv, flag="config") -> str | None:
     """The first ``--{flag}.a.b=value`` in ``argv`` whose path is not in the config file
     given by ``--{flag}=path`` (or ``--{flag} path``), as an error line; None if all are
-    known (or no config file is given: absl then says so). ``schemas`` maps a top-level
-    field to a ConfigDict of the keys it accepts beyond those it holds (``eval.py``'s
-    ``env``, whose keys are the clutter env's options)."""
+    known (or no config file is given: absl then says so). Only the fields a config holds
+    can be set (ml_collections' rule), so configs hold every option a run reads (the
+    evaluation's and the generator's ``env`` hold all of the clutter env's)."""
     path = None
     for i, a in enumerate(argv):
         if a.startswith(f"--{flag}="):
@@ -47,21 +47,16 @@ def unknown_override(argv, schemas=None, flag="config") -> str | None:
         dotted = a[len(flag) + 3 :].split("=", 1)[0]
         node, parts = config, dotted.split(".")
         for depth, key in enumerate(parts):
-            schema = (schemas or {}).get(parts[0]) if depth == 1 else None
-            if key in _known(node):
-                node = node[key]
-            elif schema is not None and key in _known(schema):
-                node = schema[key]
-            else:
-                known = sorted(set(_known(node)) | set(_known(schema)))
+            if key not in _known(node):
                 where = ".".join(parts[:depth]) or flag
-                return f"unknown config field {dotted!r} ({a}); {where} has: {', '.join(known)}"
+                return f"unknown config field {dotted!r} ({a}); {where} has: {', '.join(_known(node))}"
+            node = node[key]
     return None
 
 
-def exit_on_unknown_override(argv=None, schemas=None):
+def exit_on_unknown_override(argv=None):
     """Prints the error line and exits with status 2 when an override names an unknown field."""
-    error = unknown_override(sys.argv[1:] if argv is None else argv, schemas)
+    error = unknown_override(sys.argv[1:] if argv is None else argv)
     if error:
         print(f"error: {error}", file=sys.stderr)
         sys.exit(2)

@@ -38,6 +38,49 @@ def test_override_check_reads_a_config_argument():
     assert "nope" in config_check.unknown_override([f"--config={path}:force", "--config.nope=5"])
 
 
+@pytest.mark.parametrize("path, group", [("eval_quick.py", "env"), ("dense.py:fast", "data.env")])
+def test_every_env_option_can_be_set_on_the_command_line(path, group):
+    """ml_collections' flags set only the fields a config holds: an evaluation's and the
+    generator's ``env`` hold every clutter option, so one that no config file sets
+    (``camera_caster``), a nested one and the README's example parse and reach the env."""
+    from absl import flags
+    from ml_collections import config_flags
+
+    from envs import clutter, evaluation
+
+    options = set(clutter.default_config().keys())
+    prefix = f"--config.{group}"
+    argv = [f"--config={os.path.join(ROOT, 'configs', path)}", f"{prefix}.camera_caster=culled",
+            f"{prefix}.depth_noise_std_m=0.002", f"{prefix}.schedule.hold_s=0.5"]
+    assert config_check.unknown_override(argv) is None
+    flag_values = flags.FlagValues()
+    config_flags.DEFINE_config_file("config", None, "", flag_values=flag_values, lock_config=True, sys_argv=["test", *argv])
+    flag_values(["test", *argv])
+    c = flag_values.config
+    env = c.env if group == "env" else c.data.env
+    assert (env.camera_caster, env.depth_noise_std_m, env.schedule.hold_s) == ("culled", 0.002, 0.5)
+    if group == "env":  # the run sets object_set from its experiments: not an option here
+        assert set(env.keys()) == options - {"object_set"}
+        assert "object_set" in config_check.unknown_override([argv[0], f"{prefix}.object_set=exp2"])
+        made = evaluation.make_env(c).config
+        assert (made.camera_caster, made.depth_noise_std_m, made.schedule.hold_s) == ("culled", 0.002, 0.5)
+    else:
+        assert set(env.keys()) == options
+
+
+@pytest.mark.parametrize("path", ["eval_paper_realsense.py", "eval_sensing.py:miss", "eval_sensing.py:noise"])
+def test_sensing_configs_keep_every_sensor_field_settable(path):
+    """A config that turns a sensor model on keeps the model's other fields (the command
+    line can set them) instead of replacing the group with the one it changes."""
+    from envs import clutter
+
+    full = clutter.default_config()
+    c = config_check.load_config(os.path.join(ROOT, "configs", path))
+    for group in ("depth_model", "segmentation_model"):
+        assert set(c.env[group].keys()) == set(full[group].keys())
+    assert c.env.depth_model.enabled or c.env.segmentation_model.enabled
+
+
 def test_density_sweep_takes_the_levels_to_run():
     density = importlib.import_module("configs.eval_density")
     gaps = lambda c: [tuple(s["gap_m"]) for s in c.sweep]
