@@ -39,6 +39,7 @@ def test_override_check_reads_a_config_argument():
 
 
 @pytest.mark.parametrize("path, group", [("eval_quick.py", "env"), ("dense.py:fast", "data.env")])
+@pytest.mark.filterwarnings("ignore:the load_module:DeprecationWarning")  # ml_collections' config-file loader
 def test_every_env_option_can_be_set_on_the_command_line(path, group):
     """ml_collections' flags set only the fields a config holds: an evaluation's and the
     generator's ``env`` hold every clutter option, so one that no config file sets
