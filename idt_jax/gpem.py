@@ -127,7 +127,10 @@ def init(
 ) -> GPEM:
     """A freshly initialised GPEM (architecture as :class:`GPEMNet`)."""
     net = make_net(layout, head, features, kernel, dense, input_pool)
-    params = net.init(key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))["params"]
+    # One compiled program: flax's eager init compiles a small program per initialiser and
+    # parameter shape (a fresh CPU process: 5.9 s eager, 4.5 s compiled for the paper's
+    # GPEM); the values are the same (tested).
+    params = jax.jit(net.init)(key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))["params"]
     return GPEM(
         params=params,
         layout_name=layout.name,

@@ -167,3 +167,14 @@ def test_missing_shipped_weights_say_how_to_train_them(monkeypatch, tmp_path):
         dense.load_pretrained("ggcnn")
     with pytest.raises(model_files.CheckpointError, match="not in this checkout"):
         policies.make("ggcnn", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
+
+
+def test_compiled_init_gives_flax_eager_init():
+    """dense.init runs flax's init as one compiled program: the same parameters as the eager
+    init, which compiles a program per parameter shape."""
+    key = jax.random.PRNGKey(5)
+    model = dense.init(key, features=(2, 3), kernels=(3, 3))
+    eager = model.net.init(key, jnp.zeros((1, dense.CROP_PX, dense.CROP_PX), jnp.float32))["params"]
+    assert jax.tree_util.tree_structure(model.params) == jax.tree_util.tree_structure(eager)
+    for a, b in zip(jax.tree_util.tree_leaves(model.params), jax.tree_util.tree_leaves(eager)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

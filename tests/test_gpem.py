@@ -106,3 +106,17 @@ def test_bad_architecture():
         gpem.init(jax.random.PRNGKey(0), IAF17, "regress")
     with pytest.raises(ValueError, match="input_pool"):
         gpem.init(jax.random.PRNGKey(0), IAF17, "scalar", input_pool=3)
+
+
+@pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
+def test_compiled_init_gives_flax_eager_init(layout):
+    """gpem.init runs flax's init as one compiled program: the same parameters as the eager
+    init, which compiles a program per parameter shape."""
+    key = jax.random.PRNGKey(5)
+    arch = dict(head="doubled", features=(2, 3), kernel=3, dense=(4,), input_pool=5)
+    model = gpem.init(key, layout, **arch)
+    net = gpem.make_net(layout, arch["head"], arch["features"], arch["kernel"], arch["dense"], arch["input_pool"])
+    eager = net.init(key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))["params"]
+    assert jax.tree_util.tree_structure(model.params) == jax.tree_util.tree_structure(eager)
+    for a, b in zip(jax.tree_util.tree_leaves(model.params), jax.tree_util.tree_leaves(eager)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
