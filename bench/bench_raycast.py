@@ -14,7 +14,9 @@ one vmapped ``observe`` call, ``--ray_chunks`` passes each (8 by default: 1024 w
 line as it ends, so a run stopped by a time limit still says how far it came. Timing: the
 casters alternate, ``--reps`` times each, and the table gives medians and the median of the paired
 ratios (a shared machine's load hits both alike). The images are compared too: the largest
-depth difference and the count of segmentation pixels that differ. Prints one table last;
+depth difference, the pixels whose depth differs by more than 1 mm and the segmentation
+pixels that differ; and the culled caster's tiles that overflowed its first pass and those
+left as holes after its recast. Prints one table last;
 ``--out FILE`` also writes it as JSON.
 """
 
@@ -79,18 +81,23 @@ def main():
             t = time.perf_counter()
             jax.block_until_ready(observe[name](states))
             times[name].append(time.perf_counter() - t)
-    # The culled caster's overflowed tiles (holes), per world, from the caster itself.
+    # The culled caster's first-pass overflows (tiles recast) and the holes left after the
+    # recast, per world, from the caster itself.
     c = casters["culled"]
 
-    def overflows(state):
+    def left_as_holes(state, recast_tiles):
         model = c.world_model(state.slot_object)
         d = state.data
         return raycast.cast_culled(c._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, c.T_world_camera[:3, 3],
-                                   c._rays, c._ray_tiles, raycast.CULL_K, a.ray_chunks)[2]
+                                   c._rays, c._ray_tiles, raycast.CULL_K, a.ray_chunks, recast_tiles=recast_tiles)[2]
 
-    overflowed = np.asarray(jax.jit(jax.vmap(overflows))(states))
+    overflowed = np.asarray(jax.jit(jax.vmap(lambda s: left_as_holes(s, 0)))(states))
+    holes = np.asarray(jax.jit(jax.vmap(lambda s: left_as_holes(s, raycast.RECAST_TILES)))(states))
     ratios = {name: statistics.median([m / s for m, s in zip(times["mjx"], times[name])]) for name in ("slots", "culled")}
     depth_diff = {name: float(jnp.max(jnp.abs(images["mjx"][0] - images[name][0]))) for name in ("slots", "culled")}
+    # Single pixels on a silhouette flip between object and table with float32 rounding;
+    # a count says whether differences are such edges or whole regions.
+    off_1mm = {name: int(jnp.sum(jnp.abs(images["mjx"][0] - images[name][0]) > 1e-3)) for name in ("slots", "culled")}
     seg_diff = {name: int(jnp.sum(images["mjx"][1] != images[name][1])) for name in ("slots", "culled")}
     result = {
         "device": jax.devices()[0].device_kind,
@@ -103,9 +110,12 @@ def main():
         },
         "speedup_over_mjx_paired_median": ratios,
         "max_depth_difference_m": depth_diff,
+        "depth_pixels_off_by_over_1mm": off_1mm,
         "segmentation_pixels_differing": seg_diff,
         "culled_overflowed_tiles_per_world": overflowed.tolist(),
+        "culled_holes_per_world": holes.tolist(),
         "culled_k": {str(k): v for k, v in raycast.CULL_K.items()},
+        "culled_recast_tiles": raycast.RECAST_TILES,
         "camera_tile": int(c.config.camera_tile),
         "pixels": a.worlds * a.width * a.height,
     }
@@ -119,8 +129,10 @@ def main():
         print(f"| {name} | {r['compile_s']:.1f} | {r['median_s']:.4f} | {r['images_per_s']:.1f} |")
     for name in ("slots", "culled"):
         print(f"{name} / mjx speed (median of {a.reps} paired ratios): {ratios[name]:.2f}x; largest depth difference "
-              f"{1000 * depth_diff[name]:.4f} mm; segmentation pixels differing: {seg_diff[name]} of {result['pixels']}")
-    print(f"culled: overflowed tiles (holes) per world: max {overflowed.max()}, total {overflowed.sum()}")
+              f"{1000 * depth_diff[name]:.4f} mm, {off_1mm[name]} pixels off by > 1 mm; segmentation pixels differing: "
+              f"{seg_diff[name]} of {result['pixels']}")
+    print(f"culled: first-pass overflowed tiles (recast) per world: max {overflowed.max()}, total {overflowed.sum()}; "
+          f"left as holes after recasting up to {raycast.RECAST_TILES}: max {holes.max()}, total {holes.sum()}")
 
 
 if __name__ == "__main__":

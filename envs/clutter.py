@@ -97,8 +97,9 @@ def default_config() -> ml_collections.ConfigDict:
     # The depth camera's ray caster: "mjx" (mjx.ray, every geom of the model for every ray),
     # "slots" (envs/raycast.py: only the table and the slots' geoms, the origin mapped once
     # per geom) or "culled" (as "slots", each camera_tile x camera_tile pixel tile tested
-    # only against the geoms whose bounding spheres meet it, raycast.CULL_K per type; a
-    # tile that meets more comes back as holes). The same images to float rounding
+    # only against the geoms whose bounding spheres meet it, raycast.CULL_K per type; up to
+    # raycast.RECAST_TILES tiles per image that meet more are cast again against every
+    # candidate, any beyond come back as holes). The same images to float rounding
     # (tests/test_raycast.py). "mjx" stays the default until Table 3 is re-measured on a
     # GPU with the others.
     c.camera_caster = "mjx"

@@ -21,6 +21,7 @@ outside every geom). ``tests/test_raycast.py`` compares it with ``mjx.ray`` imag
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -152,15 +153,23 @@ def cast(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs):
 #
 # Most rays pass near few geoms. ``cast_culled`` groups the rays into tiles (a square of
 # pixels), bounds each tile's rays by a cone and each geom by a sphere, and tests each ray
-# only against the ``k`` nearest-in-list geoms of each type whose sphere meets its tile's
-# cone. Shapes stay fixed (``k`` per type and tile), so a tile that meets more geoms of a
-# type than ``k`` cannot be rendered correctly: its pixels come back as holes (distance -1,
-# geom -1, as a depth camera's dropouts) and are counted, never silently wrong.
+# only against the first ``k`` geoms of each type whose sphere meets its tile's cone.
+# Shapes stay fixed (``k`` per type and tile), so a tile that meets more geoms of a type
+# than ``k`` overflows; up to ``recast_tiles`` overflowed tiles per image are cast again
+# against every candidate (the dense caster), and any beyond that come back as holes
+# (distance -1, geom -1, as a depth camera's dropouts), counted, never wrong pixels.
 
 SPARE_SIZE_M = 0.0011  # a slot's spare geom has every size 1 mm and sits inside its object
-# Geoms tested per tile and type: enough for every tile of the bench's dense five-object
-# scenes at 320 x 240 with 8-pixel tiles (bench/bench_raycast.py prints the overflows).
+# Geoms tested per tile and type in the first pass. On 1024 dense five-object exp2 scenes
+# at 320 x 240 with 8-pixel tiles (of 1200 per image) this budget overflowed in 826 tiles,
+# at most 28 in one image (bench/results/2026-12-22_h100_bench_raycast/); raising it costs
+# every tile, the recast below costs only a fixed few.
 CULL_K = {SPHERE: 4, CAPSULE: 4, BOX: 8}
+# Overflowed tiles per image cast again against every candidate: over twice the most seen
+# in one image there. Its cost is fixed (shapes are static): in the exp2 env at 320 x 240
+# 64 x 64 rays against all 51 candidates (209k ray-geom tests) beside the first pass's
+# 76,800 rays against at most 17 each (1.31M), about a sixth more.
+RECAST_TILES = 64
 
 
 class Tiles(NamedTuple):
@@ -202,14 +211,18 @@ def _spare(geom_type, size):
     return jnp.all(size[:, :n] <= SPARE_SIZE_M, -1)
 
 
-def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs, tiles: Tiles, k: dict, chunks: int = 1):
+def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs, tiles: Tiles, k: dict, chunks: int = 1,
+                recast_tiles: int = RECAST_TILES):
     """As :func:`cast`, with each tile's rays tested only against the geoms near it.
 
     ``dirs`` (R, 3) the image's row-major directions (those ``tiles`` was made from);
     ``k``: geoms tested per tile, per type (``{SPHERE: 4, CAPSULE: 4, BOX: 8}``; planes are
     always tested); ``chunks``: the tiles are cast in that many sequential passes (memory
-    at many worlds; it must divide the tile count, else one pass). -> (distance (R,), geom
-    id (R,), overflowed tiles (int32 scalar)); the overflowed tiles' pixels are -1 / -1."""
+    at many worlds; it must divide the tile count, else one pass); ``recast_tiles``: up to
+    this many tiles that met more geoms than ``k`` are cast again against every candidate
+    (the first ones in tile order; 0: none). -> (distance (R,), geom id (R,), tiles left
+    as holes (int32 scalar): the overflowed tiles beyond ``recast_tiles``, whose pixels
+    are -1 / -1)."""
     geom_size, geom_xpos, geom_xmat, dirs = (jnp.asarray(x) for x in (geom_size, geom_xpos, geom_xmat, dirs))
     n_tiles = tiles.axis.shape[0]
     tile_dirs = dirs[tiles.order].reshape(n_tiles, tiles.pixels, 3)
@@ -261,8 +274,34 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
         best_t, best_id, overflow = best_t.reshape(n_tiles, -1), best_id.reshape(n_tiles, -1), overflow.reshape(-1)
     else:
         best_t, best_id, overflow = one_pass(parts)
+    if recast_tiles > 0:
+        best_t, best_id, overflow = _recast_overflowed(cands, geom_size, geom_xpos, geom_xmat, origin, tile_dirs, best_t,
+                                                       best_id, overflow, min(int(recast_tiles), n_tiles), chunks)
     hit = jnp.isfinite(best_t) & ~overflow[:, None]
     dist = jnp.where(hit, best_t, -1.0).reshape(-1)
     geom = jnp.where(hit, best_id, -1).reshape(-1)
     inverse = np.argsort(tiles.order)
     return dist[inverse], geom[inverse], jnp.sum(overflow).astype(jnp.int32)
+
+
+def _recast_overflowed(cands, geom_size, geom_xpos, geom_xmat, origin, tile_dirs, best_t, best_id, overflow, m, chunks):
+    """The first ``m`` overflowed tiles cast with :func:`cast` (every candidate), written
+    over the first pass's; -> (best_t, best_id, overflow) with those tiles resolved."""
+    n_tiles, pixels = best_t.shape
+    # Unused entries point past the last tile: their gather clamps (values unused) and
+    # their scatter is dropped, so no tile is written twice.
+    idx = jnp.nonzero(overflow, size=m, fill_value=n_tiles)[0]
+    rays = tile_dirs[jnp.minimum(idx, n_tiles - 1)]  # (m, P, 3)
+
+    def dense(part):
+        t, g = cast(cands, geom_size, geom_xpos, geom_xmat, origin, part.reshape(-1, 3))
+        return jnp.where(g >= 0, t, jnp.inf).reshape(part.shape[:2]), g.reshape(part.shape[:2])
+
+    passes = math.gcd(m, max(int(chunks), 1))  # as the first pass: bounded memory at many worlds
+    if passes > 1:
+        t, g = jax.lax.map(dense, rays.reshape(passes, m // passes, pixels, 3))
+        t, g = t.reshape(m, pixels), g.reshape(m, pixels)
+    else:
+        t, g = dense(rays)
+    return (best_t.at[idx].set(t, mode="drop"), best_id.at[idx].set(g, mode="drop"),
+            overflow.at[idx].set(False, mode="drop"))

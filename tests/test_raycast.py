@@ -101,10 +101,31 @@ def test_culled_matches_the_dense_caster(world, tile, chunks):
     np.testing.assert_allclose(np.asarray(dist), np.asarray(dense_d), atol=5e-5)
 
 
-@pytest.mark.slow
-def test_culled_overflow_gives_holes_not_wrong_pixels(world):
-    """One candidate per type and 8-pixel tiles: the tiles that meet more geoms of a type
-    come back as holes (-1), counted; every other pixel is the dense caster's."""
+def clutter_xml():
+    """A table with a 4 x 4 grid of small rotated boxes and a row of spheres and capsules
+    between them, 2.5 cm apart: many geoms per 8-pixel tile of the test image."""
+    geoms = ['<geom type="plane" size="0 0 0.05"/>']
+    for i in range(4):
+        for j in range(4):
+            x, y = -0.0375 + 0.025 * i, -0.0375 + 0.025 * j
+            geoms.append(f'<geom type="box" size="0.01 0.006 0.008" pos="{x} {y} 0.008" euler="0 0 {15 * (i + 2 * j)}"/>')
+    for i in range(3):
+        geoms.append(f'<geom type="sphere" size="0.007" pos="{-0.025 + 0.025 * i} 0.0125 0.03"/>')
+        geoms.append(f'<geom type="capsule" size="0.004 0.01" pos="{-0.025 + 0.025 * i} -0.0125 0.03" euler="90 0 {40 * i}"/>')
+    return "<mujoco><worldbody>" + "".join(geoms) + "</worldbody></mujoco>"
+
+
+@pytest.fixture(scope="module")
+def cluttered_world():
+    model = mujoco.MjModel.from_xml_string(clutter_xml())
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def culled_with_one_geom_per_type(world, recast_tiles, chunks=1):
+    """The culled caster at k = 1 per type (many tiles overflow) on the 48 x 48 test image
+    in 8-pixel tiles -> (dist, gid, holes count, dense dist, dense gid, tiles), numpy."""
     model, data = world
     dirs = image_directions()
     cands = raycast.candidates(model, np.arange(model.ngeom))
@@ -113,14 +134,47 @@ def test_culled_overflow_gives_holes_not_wrong_pixels(world):
                                                             jnp.asarray(dirs)))
     tiles = raycast.make_tiles(dirs, 48, 48, 8)
     k = {raycast.SPHERE: 1, raycast.CAPSULE: 1, raycast.BOX: 1}
-    culled = jax.jit(lambda size, pos, mat: raycast.cast_culled(cands, size, pos, mat, origin, jnp.asarray(dirs), tiles, k))
-    dist, gid, overflowed = (np.asarray(x) for x in culled(model.geom_size, data.geom_xpos, data.geom_xmat))
+    culled = jax.jit(lambda size, pos, mat: raycast.cast_culled(cands, size, pos, mat, origin, jnp.asarray(dirs), tiles, k,
+                                                                chunks, recast_tiles=recast_tiles))
+    dist, gid, holes = (np.asarray(x) for x in culled(model.geom_size, data.geom_xpos, data.geom_xmat))
+    return dist, gid, int(holes), dense_d, dense_g, tiles
+
+
+@pytest.mark.slow
+def test_culled_overflow_gives_holes_not_wrong_pixels(cluttered_world):
+    """One candidate per type, no recast: the tiles that meet more geoms of a type come
+    back as holes (-1), counted; every other pixel is the dense caster's."""
+    dist, gid, overflowed, dense_d, dense_g, _ = culled_with_one_geom_per_type(cluttered_world, recast_tiles=0)
     holes = (gid == -1) & (dense_g != -1)
-    assert int(overflowed) >= 1 and holes.sum() == 64 * int(overflowed)
+    assert overflowed >= 3 and holes.sum() == 64 * overflowed
     assert np.all(dist[holes] == -1.0)
     kept = ~holes
     np.testing.assert_array_equal(gid[kept], dense_g[kept])
     np.testing.assert_allclose(dist[kept], dense_d[kept], atol=5e-5)
+
+
+@pytest.mark.slow
+def test_overflowed_tiles_are_recast_against_every_geom(cluttered_world):
+    """The same overflowing budget with a recast: with room for every overflowed tile the
+    image is the dense caster's and no hole is left; with room for two (in one pass and
+    in two), the first two overflowed tiles in tile order are resolved and the rest stay
+    holes, counted."""
+    world = cluttered_world
+    overflowed = culled_with_one_geom_per_type(world, recast_tiles=0)[2]
+    dist, gid, holes, dense_d, dense_g, _ = culled_with_one_geom_per_type(world, recast_tiles=36)
+    assert holes == 0
+    np.testing.assert_array_equal(gid, dense_g)
+    np.testing.assert_allclose(dist, dense_d, atol=5e-5)
+    first_pass = culled_with_one_geom_per_type(world, recast_tiles=0)[1]
+    for chunks in (1, 2):
+        dist, gid, holes, dense_d, dense_g, tiles = culled_with_one_geom_per_type(world, recast_tiles=2, chunks=chunks)
+        assert holes == overflowed - 2
+        per_tile = lambda x: x[tiles.order].reshape(-1, tiles.pixels)
+        hole_tiles = np.flatnonzero(np.all(per_tile(first_pass) == -1, 1) & np.any(per_tile(dense_g) != -1, 1))
+        left = np.flatnonzero(np.all(per_tile(gid) == -1, 1) & np.any(per_tile(dense_g) != -1, 1))
+        np.testing.assert_array_equal(left, hole_tiles[2:])
+        resolved = np.isin(np.arange(len(tiles.axis)), hole_tiles[:2])
+        np.testing.assert_array_equal(per_tile(gid)[resolved], per_tile(dense_g)[resolved])
 
 
 def test_tiles_must_divide_the_image():
