@@ -83,14 +83,15 @@ def pytest_unconfigure(config):
 
 
 # Modules by measured wall time in one run of the suite on 2 cores, longest first (seconds:
-# eval 219, clutter_env 152, grasp_data 139, planner 88, grasp_execution 76, eval_clear 68,
-# real_inputs 54, warp_impl 45-80, training 37, planner_golden 35, ur5 31); the rest follow
-# in collection order. xdist hands a worker the next module while its current one still
-# runs, so a long module queued late keeps one worker busy while the other has nothing
-# left: longest first is the classic remedy. A stale order costs only balance.
+# eval 251, grasp_data 146, clutter_env 125, planner 117, warp_impl 97, grasp_execution 77,
+# eval_clear 76, gpem 58, restate 55, real_inputs 54, training 54, planner_golden 53;
+# bench/profile_suite.py); the rest follow in collection order. xdist hands a worker the
+# next module while its current one still runs, so a long module queued late keeps one
+# worker busy while the other has nothing left: longest first is the classic remedy. A
+# stale order costs only balance.
 _LONGEST_FIRST = (
-    "test_eval", "test_clutter_env", "test_grasp_data", "test_planner", "test_grasp_execution", "test_eval_clear",
-    "test_real_inputs", "test_warp_impl", "test_training", "test_planner_golden", "test_ur5",
+    "test_eval", "test_grasp_data", "test_clutter_env", "test_planner", "test_warp_impl", "test_grasp_execution",
+    "test_eval_clear", "test_gpem", "test_restate", "test_real_inputs", "test_training", "test_planner_golden",
 )
 
 

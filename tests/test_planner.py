@@ -14,6 +14,10 @@ from idt_jax.tiles import IAF17
 H, W = 480, 640
 TABLE, TOP, OBSTACLE = 0.60, 0.55, 0.52  # metres from the camera
 CFG = PlannerConfig()
+# Object slots of every plan_scene here: tests/test_planner_golden.py's, so that the same
+# compiled planner programs (method, config, downsample at 640 x 480) are compiled once per
+# test run and loaded from its compilation cache elsewhere (tests/conftest.py).
+MAX_OBJECTS = 6
 # Finger tips of a grasp on a TOP..TABLE object: insertion_fraction of its 5 cm height.
 TIP_DEPTH = TOP + min(max(CFG.insertion_fraction * (TABLE - TOP), CFG.insertion_m), CFG.finger_length_m - CFG.palm_clearance_m)
 VV, UU = np.mgrid[0:H, 0:W].astype(np.float64)
@@ -287,10 +291,10 @@ def test_wide_along_model_angle_falls_back_to_a_free_direction():
 def test_plan_scene_matches_single_object_planning():
     masks = [rectangle(150, 140, 30, 90, 20), disc(460, 150, 28), c_shape(320, 340, 130, 22, 0)]
     depth, seg = segmented_scene(masks)
-    grasps = planner.plan_scene(depth, seg, method="idt", max_objects=4)
-    assert grasps.u.shape == (4,)
-    assert list(np.asarray(grasps.valid)) == [True, True, True, False]
-    assert grasps.reason_name()[3] == "empty_mask"
+    grasps = planner.plan_scene(depth, seg, method="idt", max_objects=MAX_OBJECTS)
+    assert grasps.u.shape == (MAX_OBJECTS,)
+    assert list(np.asarray(grasps.valid)) == [True] * 3 + [False] * (MAX_OBJECTS - 3)
+    assert grasps.reason_name()[3:] == ["empty_mask"] * (MAX_OBJECTS - 3)
     bg = planner.estimate_background(depth)
     for i, m in enumerate(masks):
         one = planner.plan_grasp(depth, m, method="idt", background=bg)
@@ -306,8 +310,9 @@ def test_downsampled_planning_agrees_with_full_resolution():
     masks = [rectangle(150, 140, 30, 90, 20), rectangle(470, 160, 36, 60, -35), banana(320, 330, 90, 24, 120, 10)]
     depth, seg = segmented_scene(masks)
     for method in ("pca", "idt"):
-        full = planner.plan_scene(depth, seg, method=method, max_objects=3)
-        half = planner.plan_scene(depth, seg, method=method, max_objects=3, downsample=2)
+        full, half = (jax.tree.map(lambda x: x[:3], planner.plan_scene(depth, seg, method=method, max_objects=MAX_OBJECTS,
+                                                                       downsample=f))
+                      for f in (1, 2))
         np.testing.assert_array_equal(np.asarray(half.valid), np.asarray(full.valid))
         np.testing.assert_array_equal(np.asarray(half.branch), np.asarray(full.branch))
         np.testing.assert_allclose(np.asarray(half.width), np.asarray(full.width), atol=0.003)
@@ -356,8 +361,9 @@ def test_large_objects_are_sampled_sparser_with_the_same_grasp():
     depth, seg = segmented_scene(masks)
     every_pixel = PlannerConfig(window_px=256)
     for method in ("pca", "maf", "idt"):
-        sparse = planner.plan_scene(depth, seg, method=method, max_objects=3)
-        dense = planner.plan_scene(depth, seg, method=method, max_objects=3, config=every_pixel)
+        sparse, dense = (jax.tree.map(lambda x: x[:3], planner.plan_scene(depth, seg, method=method, max_objects=MAX_OBJECTS,
+                                                                          config=config))
+                         for config in (CFG, every_pixel))
         assert bool(np.all(sparse.valid)) and bool(np.all(dense.valid))
         np.testing.assert_array_equal(np.asarray(sparse.branch), np.asarray(dense.branch))
         np.testing.assert_allclose(np.asarray(sparse.width), np.asarray(dense.width), atol=0.003)
@@ -570,13 +576,13 @@ def test_best_of_reports_the_present_objects_reason():
     seg = np.zeros((H, W), np.int32)
     seg[200:203, 300:302] = 3  # 6 pixels: too small to plan, and the only object
     depth = np.where(seg > 0, TOP, TABLE).astype(np.float32)
-    g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=4))
+    g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=MAX_OBJECTS))
     assert not bool(g.valid) and g.reason_name() == "mask_too_small"
-    empty = policies.best_of(planner.plan_scene(depth, np.zeros_like(seg), method="pca", max_objects=4))
+    empty = policies.best_of(planner.plan_scene(depth, np.zeros_like(seg), method="pca", max_objects=MAX_OBJECTS))
     assert g.reason_name() != empty.reason_name() == "empty_mask"
     seg[100:160, 100:140] = 2  # a plannable object beside it: it wins
     depth = np.where(seg > 0, TOP, TABLE).astype(np.float32)
-    g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=4))
+    g = policies.best_of(planner.plan_scene(depth, seg, method="pca", max_objects=MAX_OBJECTS))
     assert bool(g.valid) and 100 <= float(g.u) <= 140
 
 
