@@ -193,6 +193,7 @@ def test_sweep_reruns_the_same_trials_and_writes_one_summary_per_setting(paper_r
     c, _ = paper_run
     sweep = tiny_config(tmp_path)
     sweep.scenes = 1
+    sweep.videos = 1  # still the recording runner (compiled above); fewer clips drawn
     sweep.sweep = ({}, {"schedule": {"stop": "none"}})
     runners = len(evaluation._RUNNERS)
     result = evaluation.run(sweep, progress_bar=False)
@@ -221,6 +222,7 @@ def test_a_sweep_stopped_midway_keeps_its_finished_settings(paper_run, tmp_path,
     c, _ = paper_run
     sweep = tiny_config(tmp_path)
     sweep.scenes = 1
+    sweep.videos = 1  # still the recording runner (compiled above); fewer clips drawn
     sweep.sweep = ({}, {"schedule": {"stop": "none"}}, {})
     real = evaluation.evaluate_setting
 
