@@ -103,9 +103,7 @@ def init(key, features=(32, 16, 8), kernels=(9, 5, 3), train_fx: float = TRAIN_F
         raise ValueError(f"train_fx must be > 0, got {train_fx}")
     model = DenseModel(params={}, features=tuple(int(f) for f in features), kernels=tuple(int(k) for k in kernels),
                        train_fx=float(train_fx))
-    # One compiled program: flax's eager init compiles a small program per initialiser and
-    # parameter shape (a fresh CPU process: 5.9 s eager, 4.5 s compiled for the paper's
-    # GPEM); the values are the same (tested).
+    # One compiled program, as gpem.init (why there); the values are those of the eager init.
     params = jax.jit(model.net.init)(key, jnp.zeros((1, CROP_PX, CROP_PX), jnp.float32))["params"]
     return model.replace(params=params)
 

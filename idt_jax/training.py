@@ -378,7 +378,7 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
             row["wall_s"] = time.perf_counter() - t_start
             write(row)
             summary.update(row)
-            if c.checkpoint:
+            if checkpoints is not None:
                 t0 = time.perf_counter()
                 checkpoints.save(epoch, state)
                 timings["checkpoint_s"] += time.perf_counter() - t0

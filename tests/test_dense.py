@@ -3,6 +3,7 @@ against plain NumPy statements; planning on the synthetic scene; bad inputs."""
 
 import math
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -175,6 +176,4 @@ def test_compiled_init_gives_flax_eager_init():
     key = jax.random.PRNGKey(5)
     model = dense.init(key, features=(2, 3), kernels=(3, 3))
     eager = model.net.init(key, jnp.zeros((1, dense.CROP_PX, dense.CROP_PX), jnp.float32))["params"]
-    assert jax.tree_util.tree_structure(model.params) == jax.tree_util.tree_structure(eager)
-    for a, b in zip(jax.tree_util.tree_leaves(model.params), jax.tree_util.tree_leaves(eager)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    chex.assert_trees_all_equal(model.params, eager)  # structure and every value, exactly

@@ -1,5 +1,6 @@
 """GPEM heads, decoding, shipped weights and model files."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -117,6 +118,4 @@ def test_compiled_init_gives_flax_eager_init(layout):
     model = gpem.init(key, layout, **arch)
     net = gpem.make_net(layout, arch["head"], arch["features"], arch["kernel"], arch["dense"], arch["input_pool"])
     eager = net.init(key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))["params"]
-    assert jax.tree_util.tree_structure(model.params) == jax.tree_util.tree_structure(eager)
-    for a, b in zip(jax.tree_util.tree_leaves(model.params), jax.tree_util.tree_leaves(eager)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    chex.assert_trees_all_equal(model.params, eager)  # structure and every value, exactly

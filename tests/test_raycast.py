@@ -160,12 +160,11 @@ def test_overflowed_tiles_are_recast_against_every_geom(cluttered_world):
     in two), the first two overflowed tiles in tile order are resolved and the rest stay
     holes, counted."""
     world = cluttered_world
-    overflowed = culled_with_one_geom_per_type(world, recast_tiles=0)[2]
+    _, first_pass, overflowed, *_ = culled_with_one_geom_per_type(world, recast_tiles=0)
     dist, gid, holes, dense_d, dense_g, _ = culled_with_one_geom_per_type(world, recast_tiles=36)
     assert holes == 0
     np.testing.assert_array_equal(gid, dense_g)
     np.testing.assert_allclose(dist, dense_d, atol=5e-5)
-    first_pass = culled_with_one_geom_per_type(world, recast_tiles=0)[1]
     for chunks in (1, 2):
         dist, gid, holes, dense_d, dense_g, tiles = culled_with_one_geom_per_type(world, recast_tiles=2, chunks=chunks)
         assert holes == overflowed - 2
