@@ -8,6 +8,9 @@ Measures, per batch size:
 * a straightforward vectorised NumPy generator of the same distribution (CPU): tiles/s;
 * JAX train step (fresh batch drawn on the device + GPEM forward/backward + RMSprop), the
   production ``training.make_train_chunk``: samples/s;
+* the same train step at the paper's batch (1000) with the batches of ``steps_per_draw``
+  steps drawn by one generator call before those steps run (``--draws``; 1 is the default
+  config: one draw per step); the data are the same at every value;
 * a plain PyTorch training loop of the same network and optimiser on the same device, fed a
   batch pre-generated once on the device (no data generation charged to it): samples/s.
 Timing: warm-up call first (compilation excluded), then the median of several timed calls,
@@ -62,9 +65,10 @@ def jax_generator_rate(n, reps):
     return n / median_time(lambda: jax.block_until_ready(gen(next(keys))), reps)
 
 
-def jax_train_rate(batch, steps, reps):
+def jax_train_rate(batch, steps, reps, steps_per_draw=1):
     c = training.default_config()
     c.batch_size, c.log_every, c.steps_per_epoch = batch, steps, steps
+    c.steps_per_draw = steps_per_draw
     chunk = training.make_train_chunk(c)
     state = [training.init_state(c, jax.random.PRNGKey(0))]
     key = jax.random.PRNGKey(1)
@@ -115,10 +119,13 @@ def torch_train_rate(batch, steps, reps):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--small", action="store_true", help="CPU-sized smoke run")
+    ap.add_argument("--draws", type=int, nargs="*", default=None,
+                    help="steps_per_draw values timed at batch 1000 against 1 (each must divide the chunk's 200 steps; 20 with --small)")
     args = ap.parse_args()
     gen_sizes = [1_000, 10_000] if args.small else [10_000, 100_000, 1_000_000]
     train_sizes = [256, 1000] if args.small else [256, 1000, 4096, 16384]
     steps, reps = (20, 3) if args.small else (200, 5)
+    draws = args.draws if args.draws is not None else ([5, 20] if args.small else [10, 50, 200])
 
     rows = []
     rng = np.random.default_rng(0)
@@ -136,6 +143,12 @@ def main():
         except ImportError:
             t, ref = float("nan"), "PyTorch (not installed)"
         rows.append(("train step", b, j, t, ref))
+        print(rows[-1], flush=True)
+    # Batches drawn for several steps at once, against one draw per step in the same run.
+    one_per_step = jax_train_rate(1000, steps, reps, steps_per_draw=1)
+    for d in draws:
+        j = one_per_step if d == 1 else jax_train_rate(1000, steps, reps, steps_per_draw=d)
+        rows.append((f"train step, steps_per_draw={d}", 1000, j, one_per_step, "steps_per_draw=1"))
         print(rows[-1], flush=True)
 
     print(f"\n{jax.devices()[0].device_kind}, jax {jax.__version__}")

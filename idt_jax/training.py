@@ -57,6 +57,11 @@ def default_config() -> ml_collections.ConfigDict:
     c.steps_per_epoch = 2000
     c.batch_size = 1000
     c.log_every = 500
+    # The generator draws the batches of this many steps in one call, outside the steps'
+    # sequential loop (it must divide log_every). The data are the same at any value (each
+    # batch still comes from fold_in(data_key, step)); a larger value trades device memory
+    # (steps_per_draw x batch_size x 10 KB of IAF17 tiles) for fewer, larger generator calls.
+    c.steps_per_draw = 1
     c.seed = 0
     c.workdir = "workdirs/paper"
     c.resume = False
@@ -134,6 +139,11 @@ def validate_config(c: ml_collections.ConfigDict) -> None:
     for f in ("epochs", "steps_per_epoch", "batch_size", "log_every"):
         need(isinstance(c[f], int) and c[f] >= 1, f, "must be an integer >= 1")
     need(c.steps_per_epoch % c.log_every == 0, "log_every", f"must divide steps_per_epoch={c.steps_per_epoch}")
+    need(
+        isinstance(c.steps_per_draw, int) and c.steps_per_draw >= 1 and c.log_every % c.steps_per_draw == 0,
+        "steps_per_draw",
+        f"must be an integer >= 1 dividing log_every={c.log_every}",
+    )
     need(isinstance(c.heldout_samples, int) and c.heldout_samples >= 1, "heldout_samples", "must be >= 1")
     extra_gen = set(c.generator.keys()) - set(default_config().generator.keys())
     if extra_gen:
@@ -188,18 +198,28 @@ def init_state(c, key) -> TrainState:
     return TrainState(model=model, opt_state=make_optimizer(c).init(model.params), step=jnp.int32(0))
 
 
+def draw_batches(data_key, first_step, n_steps: int, batch: int, layout, config: datagen.GeneratorConfig):
+    """The training batches of steps ``first_step .. first_step + n_steps - 1`` in one
+    vmapped generator call: tiles (n_steps, batch, S, S), labels (n_steps, batch). Step
+    ``t``'s batch is ``datagen.generate(fold_in(data_key, t), batch)``, bit for bit."""
+    keys = jax.vmap(jax.random.fold_in, (None, 0))(data_key, first_step + jnp.arange(n_steps))
+    return jax.vmap(lambda k: datagen.generate(k, batch, layout, config))(keys)
+
+
 def make_train_chunk(c):
     """A jitted ``(state, data_key) -> (state, metrics)`` running ``c.log_every`` steps.
 
     ``metrics`` holds per-step ``loss`` and ``accuracy`` (on the step's own batch), (n,).
+    The batches of ``c.steps_per_draw`` consecutive steps are drawn by one vmapped generator
+    call before those steps run; the data do not depend on it.
     """
     layout = tiles_lib.get_layout(c.layout)
     tx = make_optimizer(c)
     gen_cfg = generator_config(c)
-    batch, n_steps, head = c.batch_size, c.log_every, c.model.head
+    batch, n_steps, head, per_draw = c.batch_size, c.log_every, c.model.head, c.steps_per_draw
 
-    def step_fn(state: TrainState, data_key):
-        tiles, labels = datagen.generate(jax.random.fold_in(data_key, state.step), batch, layout, gen_cfg)
+    def learn(state: TrainState, data):
+        tiles, labels = data
 
         def loss_of(params):
             out = gpem.apply(state.model.replace(params=params), tiles)
@@ -212,9 +232,14 @@ def make_train_chunk(c):
         new = TrainState(model=state.model.replace(params=params), opt_state=opt_state, step=state.step + 1)
         return new, {"loss": loss, "accuracy": acc}
 
+    def steps_of_one_draw(state: TrainState, data_key):
+        return jax.lax.scan(learn, state, draw_batches(data_key, state.step, per_draw, batch, layout, gen_cfg))
+
     @jax.jit
     def chunk(state, data_key):
-        return jax.lax.scan(lambda s, _: step_fn(s, data_key), state, None, length=n_steps)
+        state, metrics = jax.lax.scan(lambda s, _: steps_of_one_draw(s, data_key), state, None,
+                                      length=n_steps // per_draw)
+        return state, jax.tree.map(lambda m: m.reshape(n_steps), metrics)
 
     return chunk
 

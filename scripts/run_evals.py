@@ -1,21 +1,31 @@
-"""Runs several evaluations at once on one machine (a GPU is shared: they compile on the
-CPU cores in parallel and then share the card) and packs each workdir as one tarball.
+"""Runs several evaluations on one machine, at once (a GPU is shared: they compile on the
+CPU cores in parallel and then share the card) or one after another within a deadline, and
+packs each workdir as one tarball.
 
     python scripts/run_evals.py --out OUT eval_paper atlas=scripts/object_atlas.py \\
         "eval_paper_no_stop:--config.scenes=400 --config.seed=1"
+    python scripts/run_evals.py --out OUT --one_at_a_time --deadline_s 550 \\
+        eval_paper eval_paper_warm=eval.py:--config=configs/eval_paper.py \\
+        "sensing_noise:--config=configs/eval_sensing.py:noise --config.figure_scenes=0"
 
 Each run is ``NAME[=SCRIPT][:FLAG ...]``: ``configs/NAME.py`` through ``eval.py`` (or through
-SCRIPT, which takes the same ``--config``), its flags after the colon (split as a shell would).
+SCRIPT, which takes the same ``--config``), its flags after the colon (split as a shell would);
+a ``--config=...`` among the flags replaces ``configs/NAME.py``. With ``--one_at_a_time``
+(timings that must not share the card) each run gets what is left of ``--deadline_s``
+(counted from this script's start) and is stopped when that is spent; a run that would get
+less than ``--min_run_s`` is skipped. A stopped run is packed like a finished one, so a
+device call that runs out of time still returns what its runs wrote.
 Writes ``OUT/NAME.tgz`` only (one file per run: a device machine returns few files) holding
 the workdir (written under ``--workroot``: summary.json, summary.md, trials.jsonl, plots,
 the run's log with its wall time), and prints each run's summary table and wall time last.
-Several processes share the card, so each allocates GPU memory on demand
+Side by side, the processes share the card, so each allocates GPU memory on demand
 (``XLA_PYTHON_CLIENT_PREALLOCATE=false``) and their wall times are upper bounds.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shlex
 import subprocess
@@ -32,44 +42,92 @@ def parse(spec: str):
     return name, script or "eval.py", shlex.split(flags)
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", required=True, help="folder for the NAME.tgz files")
-    p.add_argument("--workroot", default="/tmp/run_evals", help="where the workdirs are written before packing")
-    p.add_argument("runs", nargs="+", help="NAME[=SCRIPT][:FLAGS]")
-    a = p.parse_args()
-    os.makedirs(a.out, exist_ok=True)
-    env = dict(os.environ, XLA_PYTHON_CLIENT_PREALLOCATE="false", PYTHONUNBUFFERED="1")
-    procs = []
-    for spec in a.runs:
-        name, script, flags = parse(spec)
-        workdir = os.path.join(a.workroot, name)
-        os.makedirs(workdir, exist_ok=True)
-        cmd = [sys.executable, os.path.join(ROOT, script), f"--config={os.path.join(ROOT, 'configs', name + '.py')}",
-               f"--config.workdir={workdir}", *flags]
-        log = open(os.path.join(workdir, "run.log"), "w")
-        log.write(" ".join(cmd) + "\n")
-        log.flush()
-        procs.append((name, workdir, log, time.perf_counter(), subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)))
+def command(spec, workroot):
+    """(name, workdir, argv) of one run spec."""
+    name, script, flags = parse(spec)
+    workdir = os.path.join(workroot, name)
+    own_config = any(f == "--config" or f.startswith("--config=") for f in flags)
+    config = [] if own_config else [f"--config={os.path.join(ROOT, 'configs', name + '.py')}"]
+    return name, workdir, [sys.executable, os.path.join(ROOT, script), *config, f"--config.workdir={workdir}", *flags]
+
+
+def start(name, workdir, cmd, env):
+    os.makedirs(workdir, exist_ok=True)
+    log = open(os.path.join(workdir, "run.log"), "w")
+    log.write(" ".join(cmd) + "\n")
+    log.flush()
+    return name, workdir, log, time.perf_counter(), subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+def finish(item, out, rc_text):
+    """Writes the run's last log line, packs its workdir as OUT/NAME.tgz; returns its report."""
+    name, workdir, log, t0, proc = item
+    wall = time.perf_counter() - t0
+    log.write(f"{name} {rc_text} wall {wall:.0f} s\n")
+    log.close()
+    with tarfile.open(os.path.join(out, f"{name}.tgz"), "w:gz") as tar:
+        tar.add(workdir, arcname=name)
+    md = os.path.join(workdir, "atlas.md" if os.path.exists(os.path.join(workdir, "atlas.md")) else "summary.md")
+    print(f"{name} done: {rc_text}, {wall:.0f} s", flush=True)
+    return f"== {name}: {rc_text}, wall {wall:.0f} s\n" + (open(md).read() if os.path.exists(md) else "(no summary)")
+
+
+def run_side_by_side(runs, out, env):
+    procs = [start(*run, env) for run in runs]
     report = {}
     pending = list(procs)
     while pending:  # pack each run as soon as it ends: a call cut off early still returns those
         for item in list(pending):
-            name, workdir, log, t0, proc = item
-            rc = proc.poll()
-            if rc is None:
-                continue
-            pending.remove(item)
-            wall = time.perf_counter() - t0
-            log.write(f"{name} rc {rc} wall {wall:.0f} s\n")
-            log.close()
-            with tarfile.open(os.path.join(a.out, f"{name}.tgz"), "w:gz") as tar:
-                tar.add(workdir, arcname=name)
-            md = os.path.join(workdir, "atlas.md" if os.path.exists(os.path.join(workdir, "atlas.md")) else "summary.md")
-            report[name] = f"== {name}: rc {rc}, wall {wall:.0f} s\n" + (open(md).read() if os.path.exists(md) else "(no summary)")
-            print(f"{name} done: rc {rc}, {wall:.0f} s", flush=True)
+            rc = item[-1].poll()
+            if rc is not None:
+                pending.remove(item)
+                report[item[0]] = finish(item, out, f"rc {rc}")
         time.sleep(1.0)
-    print("\n".join(report[name] for name, *_ in procs))
+    return [report[name] for name, *_ in procs]
+
+
+def run_one_at_a_time(runs, out, env, deadline, min_run_s):
+    reports = []
+    for name, workdir, cmd in runs:
+        left = deadline - time.perf_counter()
+        if left < min_run_s:
+            print(f"{name} skipped: {max(left, 0):.0f} s left of the deadline (< {min_run_s:.0f} s)", flush=True)
+            reports.append(f"== {name}: skipped, {max(left, 0):.0f} s left")
+            continue
+        item = start(name, workdir, cmd, env)
+        try:
+            rc_text = f"rc {item[-1].wait(timeout=left)}"
+        except subprocess.TimeoutExpired:
+            item[-1].kill()
+            item[-1].wait()
+            rc_text = f"stopped at the deadline after {left:.0f} s"
+        reports.append(finish(item, out, rc_text))
+    return reports
+
+
+def main():
+    t_start = time.perf_counter()
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, help="folder for the NAME.tgz files")
+    p.add_argument("--workroot", default="/tmp/run_evals", help="where the workdirs are written before packing")
+    p.add_argument("--one_at_a_time", action="store_true", help="run in order, each alone, within --deadline_s")
+    p.add_argument("--deadline_s", type=float, default=math.inf, help="seconds from start after which runs stop")
+    p.add_argument("--min_run_s", type=float, default=60.0, help="skip a run that would get less than this")
+    p.add_argument("runs", nargs="+", help="NAME[=SCRIPT][:FLAGS]")
+    a = p.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    runs = [command(spec, a.workroot) for spec in a.runs]
+    names = [name for name, *_ in runs]
+    if len(set(names)) != len(names):
+        p.error(f"run names must differ (each names its workdir and tarball): {names}")
+    if a.one_at_a_time:
+        reports = run_one_at_a_time(runs, a.out, env, t_start + a.deadline_s, a.min_run_s)
+    else:
+        if math.isfinite(a.deadline_s):
+            p.error("--deadline_s needs --one_at_a_time")
+        reports = run_side_by_side(runs, a.out, dict(env, XLA_PYTHON_CLIENT_PREALLOCATE="false"))
+    print("\n".join(reports))
 
 
 if __name__ == "__main__":

@@ -1,10 +1,14 @@
-"""The result scripts (compare_runs, analyze_trials, plot_sweep, match_trials) on hand-made
-trial rows: a sweep's settings come out as separate runs, the obstacle table counts what a
-hand count gives, two runs' attempts pair within their shared scenes. No JAX, no MJX: fast."""
+"""The result scripts (compare_runs, analyze_trials, plot_sweep, match_trials,
+select_variant) on hand-made trial rows: a sweep's settings come out as separate runs, the
+obstacle table counts what a hand count gives, two runs' attempts pair within their shared
+scenes; run_evals on a stand-in for eval.py. No JAX, no MJX: fast."""
 
 import importlib.util
 import json
 import os
+import subprocess
+import sys
+import tarfile
 
 import pytest
 
@@ -176,3 +180,46 @@ def test_select_variant_refuses_a_run_without_the_reference_or_an_experiment():
     empty["paired"]["exp1"]["idt-a"]["difference"] = None
     with pytest.raises(ValueError, match="no scene both methods attempted"):
         select.choose(empty, "idt")
+
+
+FAKE_RUN = """
+import os, sys, time
+args = dict(a.split("=", 1) for a in sys.argv[1:])
+workdir = args["--config.workdir"]
+with open(os.path.join(workdir, "summary.md"), "w") as f:
+    f.write("config " + args["--config"] + "\\n")
+time.sleep(float(args.get("--sleep", "0")))
+"""
+
+
+def test_run_evals_one_at_a_time_stops_a_run_at_the_deadline_and_skips_the_rest(tmp_path):
+    """A run within the deadline ends with its rc; the one that outlasts it is stopped and
+    still packed; the next, with under --min_run_s left, is skipped; a --config among the
+    flags replaces configs/NAME.py."""
+    fake = tmp_path / "fake_run.py"
+    fake.write_text(FAKE_RUN)
+    out, workroot = tmp_path / "out", tmp_path / "work"
+    proc = subprocess.run(
+        [sys.executable, os.path.join(ROOT, "scripts", "run_evals.py"), "--out", str(out), "--workroot", str(workroot),
+         "--one_at_a_time", "--deadline_s", "6", "--min_run_s", "2",
+         f"quick={fake}:--config=configs/eval_sensing.py:noise",
+         f"slow={fake}:--sleep=60", f"never={fake}"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "quick done: rc 0" in proc.stdout
+    assert "slow done: stopped at the deadline" in proc.stdout
+    assert "never skipped" in proc.stdout
+    assert sorted(os.listdir(out)) == ["quick.tgz", "slow.tgz"]
+    with tarfile.open(out / "quick.tgz") as tar:
+        summary = tar.extractfile("quick/summary.md").read().decode()
+    assert summary == "config configs/eval_sensing.py:noise\n"
+    with tarfile.open(out / "slow.tgz") as tar:
+        assert "configs/slow.py" in tar.extractfile("slow/summary.md").read().decode()
+        assert "stopped at the deadline" in tar.extractfile("slow/run.log").read().decode()
+
+
+def test_run_evals_refuses_two_runs_of_one_name(tmp_path):
+    proc = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "run_evals.py"), "--out", str(tmp_path),
+                           "eval_paper", "eval_paper:--config.seed=1"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "must differ" in proc.stderr

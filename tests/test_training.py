@@ -5,6 +5,7 @@ import pathlib
 import subprocess
 import sys
 
+import chex
 import jax
 import numpy as np
 import pytest
@@ -44,11 +45,14 @@ def train_one_epoch_then_crash(c):
 
 @pytest.mark.slow
 def test_resume_ends_with_the_same_parameters(tmp_path):
+    """Also with the batches drawn three steps at a time after the resume: steps_per_draw
+    changes how the data are drawn, not which (so resume accepts it)."""
     full = training.train(tiny_config(tmp_path / "full"), log=lambda *a: None)
     c = tiny_config(tmp_path / "resumed")
     train_one_epoch_then_crash(c)
     messages = []
     c.resume = True
+    c.steps_per_draw = 3
     resumed = training.train(c, log=messages.append)
     assert any("continuing after epoch 1" in m for m in messages)
     for a, b in zip(jax.tree.leaves(full["model"].params), jax.tree.leaves(resumed["model"].params)):
@@ -61,6 +65,20 @@ def test_resume_ends_with_the_same_parameters(tmp_path):
     np.testing.assert_array_equal(
         np.asarray(jax.tree.leaves(loaded.params)[0]), np.asarray(jax.tree.leaves(resumed["model"].params)[0])
     )
+
+
+def test_batches_drawn_for_several_steps_are_the_per_step_batches():
+    """One generator call for several steps (config.steps_per_draw) draws each step's own
+    batch: the reference is datagen.generate at fold_in(data_key, step), one step at a time."""
+    from idt_jax import datagen, tiles
+
+    layout, cfg, data_key = tiles.get_layout("maf9"), datagen.GeneratorConfig(), jax.random.PRNGKey(1)
+    drawn = jax.jit(training.draw_batches, static_argnums=(2, 3, 4, 5))(data_key, 4, 3, 16, layout, cfg)
+    generate = jax.jit(datagen.generate, static_argnums=(1, 2, 3))
+    assert drawn[0].shape == (3, 16, layout.tile_px, layout.tile_px) and drawn[1].shape == (3, 16)
+    for i, step in enumerate((4, 5, 6)):
+        alone = generate(jax.random.fold_in(data_key, step), 16, layout, cfg)
+        chex.assert_trees_all_equal((drawn[0][i], drawn[1][i]), alone)
 
 
 @pytest.mark.slow
@@ -92,6 +110,8 @@ def test_corrupt_training_checkpoint(tmp_path):
         ("optimizer", "lbfgs", "optimizer"),
         ("log_every", 4, "log_every"),
         ("lr_schedule", "linear", "lr_schedule"),
+        ("steps_per_draw", 2, "steps_per_draw"),  # does not divide log_every=3
+        ("steps_per_draw", 0, "steps_per_draw"),
     ],
 )
 def test_impossible_values_name_the_field(tmp_path, field, value, match):
