@@ -227,10 +227,16 @@ def make_generator(env: clutter.ClutterEnv, c, with_images: bool = False):
     return generate
 
 
-def replay_of(records: AttemptRecords, attempt: int) -> Replay:
-    """A :class:`Replay` that executes attempt ``attempt`` of each scene's records in every
-    attempt slot (each copy alone from the settled scene)."""
-    take = lambda x: jnp.repeat(jnp.asarray(x)[:, attempt : attempt + 1], records.u.shape[1], axis=1)
+def replay_of(records: AttemptRecords, attempts) -> Replay:
+    """A :class:`Replay` that executes, in attempt slot ``j`` of each scene, the recorded
+    attempt ``attempts[j]`` of that scene (each alone from the settled scene). ``attempts``:
+    one index for every slot, or one per slot (a permutation checks that each record's
+    outcome belongs to its own grasp and not to its slot)."""
+    k = records.u.shape[1]
+    index = np.broadcast_to(np.asarray(attempts, np.int32), (k,))
+    if index.min() < 0 or index.max() >= k:
+        raise ValueError(f"replay_of: attempt indices must be in [0, {k}), got {np.asarray(attempts).tolist()}")
+    take = lambda x: jnp.asarray(x)[:, index]
     zeros = jnp.zeros_like(take(records.u))
     grasp = planner.Grasp(
         u=take(records.u), v=take(records.v), angle=take(records.angle), width=take(records.width),

@@ -7,7 +7,7 @@
 * Workers: pytest-xdist distributes by ``xdist_group``; every test without a group gets
   its module's name, so a module's fixtures (compiled once) stay on one worker, and modules
   that share a session fixture can name one group and one worker. The longest modules are
-  handed out first (``_LONGEST_FIRST``).
+  handed out first (``_LONGEST_FIRST``, with xdist's own reordering off in pyproject.toml).
 * One compilation per program per run: the run keeps a persistent compilation cache in a
   fresh temporary folder (deleted at the end), shared by both workers and every subprocess,
   so a program that several modules compile (the planner at the default camera, for each
@@ -83,15 +83,18 @@ def pytest_unconfigure(config):
 
 
 # Modules by measured wall time in one run of the suite on 2 cores, longest first (seconds:
-# eval 251, grasp_data 146, clutter_env 125, planner 117, warp_impl 97, grasp_execution 77,
-# eval_clear 76, gpem 58, restate 55, real_inputs 54, training 54, planner_golden 53;
-# bench/profile_suite.py); the rest follow in collection order. xdist hands a worker the
-# next module while its current one still runs, so a long module queued late keeps one
-# worker busy while the other has nothing left: longest first is the classic remedy. A
-# stale order costs only balance.
+# eval 219, grasp_data 121, clutter_env 113, planner 106, grasp_execution 68, real_inputs 61,
+# restate 55, warp_impl 55, eval_clear 53, training 52, gpem 43; bench/profile_suite.py); the
+# rest follow in collection order. xdist hands a worker the next module while its current
+# one still runs, so a long module queued late keeps one worker busy while the other has
+# nothing left: longest first is the classic remedy. xdist would otherwise order the groups
+# by their number of tests (pyproject.toml turns that off), which started the heavy MJX
+# modules (few tests each) last: the two workers' last compilations came 65 s apart, with
+# this order 5 s. The suite's time stayed (668 s in both runs): the two cores are busy
+# throughout, so only less CPU work shortens it. A stale order costs only balance.
 _LONGEST_FIRST = (
-    "test_eval", "test_grasp_data", "test_clutter_env", "test_planner", "test_warp_impl", "test_grasp_execution",
-    "test_eval_clear", "test_gpem", "test_restate", "test_real_inputs", "test_training", "test_planner_golden",
+    "test_eval", "test_grasp_data", "test_clutter_env", "test_planner", "test_grasp_execution", "test_real_inputs",
+    "test_restate", "test_warp_impl", "test_eval_clear", "test_training", "test_gpem",
 )
 
 

@@ -33,18 +33,21 @@ def generated():
 
 @pytest.mark.slow
 def test_labels_agree_with_single_executed_attempts(generated):
-    """Each recorded grasp, executed again alone from the scene's settled state (the same
-    grasp in every attempt slot, through the same compiled program), ends as the record
-    says: attempts do not leak into each other and each label belongs to its own grasp."""
+    """Each recorded grasp, executed again alone from the scene's settled state in another
+    attempt slot (slot j replays record j + 1, through the same compiled program), ends as
+    its record says: attempts do not leak into each other and each label belongs to its
+    own grasp, not to the slot it was drawn in."""
     _, _, generate, keys, records, images = generated
-    for k in range(K):
-        again, images_again = generate(keys, grasp_data.replay_of(records, k))
-        for a, b in zip(images, images_again):  # the same settled scene
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-        for field in ("success", "reason", "target_object", "pads_free", "blocked_by", "u", "v", "angle", "crop"):
-            want = np.asarray(getattr(records, field))[0, k]
-            got = np.asarray(getattr(again, field))[0]
-            np.testing.assert_array_equal(got, np.broadcast_to(want, got.shape), err_msg=f"{field} of attempt {k}")
+    shifted = (np.arange(K) + 1) % K
+    again, images_again = generate(keys, grasp_data.replay_of(records, shifted))
+    for a, b in zip(images, images_again):  # the same settled scene
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for field in ("success", "reason", "target_object", "pads_free", "blocked_by", "u", "v", "angle", "crop"):
+        want = np.asarray(getattr(records, field))[0, shifted]
+        got = np.asarray(getattr(again, field))[0]
+        np.testing.assert_array_equal(got, want, err_msg=field)
+    with pytest.raises(ValueError, match="attempt indices"):
+        grasp_data.replay_of(records, K)
 
 
 @pytest.mark.slow
