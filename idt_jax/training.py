@@ -1,11 +1,11 @@
 """GPEM training with the data generator fused into the step (purejaxrl style).
 
-Each step draws a fresh batch on the device (``datagen.generate``), runs the GPEM, computes
-the head's loss and applies the optimiser. ``log_every`` steps run as one jitted
-``lax.scan``; the host sees the device only between such chunks (for logging, the NaN check
-and the per-epoch checkpoint). The batch of step ``t`` is drawn with
-``fold_in(data_key, t)``, so a resumed run sees exactly the data an uninterrupted one would
-and ends with the same parameters.
+Each step trains on a fresh batch drawn on the device (``datagen.generate``; the batches
+of ``steps_per_draw`` steps in one call), runs the GPEM, computes the head's loss and
+applies the optimiser. ``log_every`` steps run as one jitted ``lax.scan``; the host sees
+the device only between such chunks (for logging, the NaN check and the per-epoch
+checkpoint). The batch of step ``t`` is drawn with ``fold_in(data_key, t)``, so a resumed
+run sees exactly the data an uninterrupted one would and ends with the same parameters.
 
 Config fields (ml_collections ConfigDict, see ``configs/paper.py``) are checked by
 :func:`validate_config`, which names the offending field.
