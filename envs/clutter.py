@@ -258,8 +258,12 @@ class ClutterEnv:
             d0 = mjx.make_data(self.model, impl="warp", naconmax=naconmax, njmax=self.warp_njmax)
         else:
             d0 = mjx.make_data(self.mx)
-        d0 = ge.place_arm(d0, self.handles, self.q_home, gripper.STROKE_M / 2)
-        self._d0 = scene.hold_parked(d0, self.handles, self._weights[template_objects], np.ones(n_slots, bool))
+        # One program, not some twenty eager ones each compiled on first use.
+        at_home = lambda d: scene.hold_parked(
+            ge.place_arm(d, self.handles, self.q_home, gripper.STROKE_M / 2),
+            self.handles, self._weights[template_objects], np.ones(n_slots, bool),
+        )
+        self._d0 = jax.jit(at_home)(d0)
         self._rays = self._camera_rays()
         self._ray_geomgroup = tuple(int(g in CAMERA_GEOM_GROUPS) for g in range(6))  # mjx.ray's mask
         seen = np.isin(np.asarray(self.model.geom_group), CAMERA_GEOM_GROUPS)

@@ -270,7 +270,8 @@ SENSING_FIELDS = tuple(f.name for f in dataclasses.fields(sensing_lib.SensingPar
 
 def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None, film=False):
     """Runs every experiment x method of one setting -> (env, trial rows, scenes/s, timings:
-    seconds compiling, on the devices, gathering results and building trial rows, clips).
+    seconds building the env and policies, compiling, on the devices, gathering results and
+    building trial rows, clips).
 
     ``film`` (with ``config.videos`` > 0): ``clips`` lists the trials
     :class:`video.TrialPicker` picks, as (labels, row, slot_object, qpos (n_control, nq));
@@ -284,6 +285,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     in the scenes' gap range (``gap_m``, ``configs/eval_density.py``) or in the sensor
     models' numbers (``SENSING_FIELDS``; the models' ``enabled`` flags are compiled in)."""
     cache = _RUNNERS if cache is None else cache
+    t_setup = time.perf_counter()
     env = make_env(config, setting)
     arm = env.schedule.arm()
     signature = (
@@ -298,6 +300,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     if signature not in cache:
         cache[signature] = make_runner(env, config)
     run_chunk = cache[signature]
+    setup_s = time.perf_counter() - t_setup
     n_dev = jax.device_count()
     scenes = int(config.scenes)
     # Every (experiment, method, scene) is one world; a call holds worlds_per_device worlds
@@ -338,7 +341,10 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
         scenes_done += len(items)
         if progress is not None:
             progress.update(len(items))
-    timings = dict(run_chunk.timings, rows_s=host_s)  # cumulative over the settings sharing this runner
+    # compile, device and gather seconds are cumulative over the settings sharing this
+    # runner; setup (the env, and the policies where this setting built the runner) and
+    # trial rows are this setting's.
+    timings = dict(run_chunk.timings, rows_s=host_s, setup_s=setup_s)
     return env, rows, scenes_done / (time.perf_counter() - t0), timings, clips
 
 
@@ -432,7 +438,8 @@ def _write_outputs(config, env, result, summaries, rows, figures=True):
     t = summaries[-1]["timings"]
     md.append(
         f"{result['trials']} trials in {result['wall_s']:.1f} s ({result['trials_per_s']:.1f} trials/s, compilation "
-        f"included) on {result['devices']} x {result['device_kind']} (MJX-{dict(jax='JAX', warp='Warp')[result['physics_impl']]}): compiling {t['compile_s']:.1f} s, on the devices "
+        f"included) on {result['devices']} x {result['device_kind']} (MJX-{dict(jax='JAX', warp='Warp')[result['physics_impl']]}): env and policies "
+        f"{t['setup_s']:.1f} s, compiling {t['compile_s']:.1f} s, on the devices "
         f"{t['device_s']:.1f} s, gathering {t['gather_s']:.1f} s, trial rows {t['rows_s']:.1f} s."
     )
     with open(os.path.join(w, "summary.md"), "w") as f:

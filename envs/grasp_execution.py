@@ -48,6 +48,7 @@ pads touch it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -243,8 +244,24 @@ def tcp_contact_wrench(d: mjx.Data, handles: scene.SceneHandles):
 
 
 def home_configuration() -> np.ndarray:
-    q, ok = topdown_ik(*[jnp.float32(v) for v in HOME_TCP], jnp.float32(0.0), jnp.asarray(scene.Q_NOMINAL, jnp.float32))
-    assert bool(ok), "home pose must be reachable"
+    """Arm angles (6,) of the home pose (``HOME_TCP``, yaw 0), float32 radians (a fresh copy)."""
+    return _home_configuration().copy()
+
+
+@functools.cache
+def _home_configuration() -> np.ndarray:
+    # Once per process, as one compiled program on the host CPU where JAX has one (all but a
+    # JAX_PLATFORMS without cpu): the same angles whatever the default device. Op by op it
+    # took 5 s of eager dispatch on a 2-core CPU, compiled 0.8 s, and a load from the
+    # persistent compilation cache after that.
+    try:
+        where = jax.devices("cpu")[0]
+    except RuntimeError:  # no CPU backend
+        where = jax.devices()[0]
+    args = [np.float32(v) for v in HOME_TCP] + [np.float32(0.0), np.asarray(scene.Q_NOMINAL, np.float32)]
+    q, ok = jax.jit(topdown_ik)(*jax.device_put(args, where))  # runs where its inputs are
+    if not bool(ok):
+        raise RuntimeError(f"the home pose {HOME_TCP} is out of the arm's reach")
     return np.asarray(q)
 
 

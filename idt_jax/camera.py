@@ -7,6 +7,7 @@ axis; depth is the z coordinate, metres. Extrinsics are a 4 x 4 homogeneous tran
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from flax import struct
 
@@ -56,9 +57,10 @@ def transform(T, p):
     return p @ T[:3, :3].T + T[:3, 3]
 
 
+@jax.jit  # one program, not a dozen eager ones (each compiled on first use)
 def look_down_extrinsics(position, yaw=0.0):
-    """``T_world_camera`` of a camera at ``position`` (world, metres) looking straight down
-    (-z world), its image +u along world (cos yaw, sin yaw, 0)."""
+    """``T_world_camera`` (4, 4) float32 of a camera at ``position`` (3,) (world, metres)
+    looking straight down (-z world), its image +u along world (cos yaw, sin yaw, 0)."""
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     x_axis = jnp.array([c, s, 0.0])  # image +u
     z_axis = jnp.array([0.0, 0.0, -1.0])  # optical axis

@@ -274,10 +274,10 @@ def save_model(path, model: DenseModel, metadata: dict | None = None) -> None:
 def load_model(path) -> tuple[DenseModel, dict]:
     """Reads a model written by :func:`save_model` (errors as :func:`model_files.load`)."""
 
-    def template(arch):
+    def template(arch, key):
         if arch.get("kind") != "dense":
             raise ValueError(f"not a dense grasp network: architecture {arch}")
-        return init(jax.random.PRNGKey(0), tuple(arch["features"]), tuple(arch["kernels"]), float(arch["train_fx"]))
+        return init(key, tuple(arch["features"]), tuple(arch["kernels"]), float(arch["train_fx"]))
 
     return model_files.load(path, template, what="dense grasp network")
 

@@ -244,9 +244,9 @@ def save_model(path, model: GPEM, metadata: dict | None = None) -> None:
     model_files.save(path, model.params, model.architecture(), metadata)
 
 
-def _template(arch: dict) -> GPEM:
+def _template(arch: dict, key) -> GPEM:
     return init(
-        jax.random.PRNGKey(0),
+        key,
         tiles_lib.get_layout(arch["layout"]),
         arch["head"],
         tuple(arch["features"]),

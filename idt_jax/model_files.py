@@ -31,9 +31,13 @@ def save(path, params, architecture: dict, metadata: dict | None = None) -> None
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
-def load(path, template_of: Callable[[dict], Any], what: str = "model") -> tuple[Any, dict]:
-    """-> (model, metadata). ``template_of(architecture)`` builds a freshly initialised model
-    (with ``.params`` and ``.replace``) of the recorded architecture. Raises CheckpointError
+def load(path, template_of: Callable[[dict, jax.Array], Any], what: str = "model") -> tuple[Any, dict]:
+    """-> (model, metadata). ``template_of(architecture, key)`` builds a model initialised from
+    the PRNG ``key`` (with ``.params`` and ``.replace``) of the recorded architecture; it is
+    evaluated for its parameters' shapes only (``jax.eval_shape`` with an abstract key:
+    traced, neither compiled nor run, also inside ``jax.ensure_compile_time_eval``, where a
+    concrete key would run the initialiser; running it cost a fresh process 1-2 s per GPEM,
+    mostly compiling). Raises CheckpointError
     with the reason: a missing or corrupt file, weights whose SHA-256 differs from the one
     the JSON records, parameters of the wrong shapes, or parameters that are not all finite."""
     path = pathlib.Path(path)
@@ -44,7 +48,7 @@ def load(path, template_of: Callable[[dict], Any], what: str = "model") -> tuple
     try:
         meta = json.loads(meta_path.read_text())
         arch = meta["architecture"]
-        template = template_of(arch)
+        template = jax.eval_shape(lambda key: template_of(arch, key), jax.ShapeDtypeStruct((2,), jnp.uint32))
     except (ValueError, KeyError, TypeError) as e:
         raise CheckpointError(f"{what} checkpoint metadata {meta_path} is corrupt: {e!r}") from e
     blob = weights.read_bytes()

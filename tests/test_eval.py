@@ -146,7 +146,8 @@ def test_paper_protocol_summary_and_trials(paper_run):
     # Where the wall time went: one compilation, then device calls, gathers and trial rows.
     t = summary["timings"]
     assert t["calls"] == 2 and t["compile_s"] > 0 and t["device_s"] > 0 and t["rows_s"] >= 0
-    assert t["compile_s"] + t["device_s"] + t["gather_s"] + t["rows_s"] <= summary["wall_s"]
+    assert t["setup_s"] > 0
+    assert t["setup_s"] + t["compile_s"] + t["device_s"] + t["gather_s"] + t["rows_s"] <= summary["wall_s"]
     assert "compiling" in md
 
 
