@@ -194,8 +194,13 @@ def make_optimizer(c) -> optax.GradientTransformation:
 def init_state(c, key) -> TrainState:
     layout = tiles_lib.get_layout(c.layout)
     m = c.model
-    model = gpem.init(key, layout, m.head, tuple(m.features), int(m.kernel), tuple(m.dense), int(m.input_pool))
-    return TrainState(model=model, opt_state=make_optimizer(c).init(model.params), step=jnp.int32(0))
+    tx = make_optimizer(c)
+
+    def fresh(key):
+        model = gpem.init(key, layout, m.head, tuple(m.features), int(m.kernel), tuple(m.dense), int(m.input_pool))
+        return TrainState(model=model, opt_state=tx.init(model.params), step=jnp.int32(0))
+
+    return jax.jit(fresh)(key)  # one program: the optimiser's init op by op was a dozen more
 
 
 def draw_batches(data_key, first_step, n_steps: int, batch: int, layout, config: datagen.GeneratorConfig):
