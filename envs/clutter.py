@@ -380,6 +380,32 @@ class ClutterEnv:
         model, _ = scene.compile_scene(specs, scene.PhysicsOptions(**self.config.physics.to_dict()), names)
         return model
 
+    def host_observe(self, slot_object, qpos) -> tuple[np.ndarray, np.ndarray]:
+        """The exact images of :meth:`observe` for a world whose slots hold ``slot_object``
+        in the pose ``qpos`` (nq,), cast on the host with C MuJoCo (``mj_multiRay``: the
+        camera's rays and geom groups, no sensor model) -> depth (H, W) float32 metres
+        along the optical axis (0 = no return) and segmentation (H, W) int32 slot ids (0 =
+        table). Every slot counts as present. For figures and checks of one world: it
+        compiles nothing (float64 rays: they agree with :meth:`observe` to its float32
+        rounding, tested)."""
+        model = self.mj_model(slot_object)
+        data = mujoco.MjData(model)
+        data.qpos[:] = np.asarray(qpos, np.float64)
+        mujoco.mj_kinematics(model, data)
+        rays = np.asarray(self._rays, np.float64)  # unit z in the camera frame: distance = depth
+        n = rays.shape[0]
+        geom, dist = np.zeros(n, np.int32), np.zeros(n, np.float64)
+        origin = np.asarray(self.T_world_camera, np.float64)[:3, 3]
+        mujoco.mj_multiRay(model, data, origin, rays.reshape(-1), np.asarray(self._ray_geomgroup, np.uint8), 1, -1, geom,
+                           dist, None, n, mujoco.mjMAXVAL)
+        k = self.intrinsics
+        depth = np.where(dist >= 0, dist, 0.0).astype(np.float32).reshape(k.height, k.width)
+        body = np.asarray(self.handles.geom_body)[np.maximum(geom, 0)]
+        slot = np.zeros(n, np.int32)
+        for i, b in enumerate(self.handles.object_body):
+            slot[(geom >= 0) & (body == b)] = i + 1
+        return depth, slot.reshape(k.height, k.width)
+
     # ------------------------------------------------------------------ reset
     def object_mask(self, names) -> np.ndarray:
         """(len(object_names),) bool: which of this env's objects ``names`` (a set name such

@@ -59,7 +59,7 @@ def default_config() -> ml_collections.ConfigDict:
     # experiments x methods x scenes worlds in ceil(that / (worlds_per_device x devices)) calls.
     c.worlds_per_device = 1024
     c.vmap_worlds = 0  # worlds vmapped together inside a device (0 = all, 1 = one by one)
-    c.figure_scenes = 3  # scenes drawn in grasps.png (0 = no figure)
+    c.figure_scenes = 3  # the first experiment's first scenes drawn in grasps.png (at most scenes; 0 = none)
     # Clips (videos/*.gif, envs/video.py) of each method's first K attempts and of its first
     # K per failure reason, in the last setting (0 = none; > 0 compiles a runner that records
     # every attempt's motion).
@@ -268,14 +268,29 @@ def _without_runtime_data(env_config) -> str:
 SENSING_FIELDS = tuple(f.name for f in dataclasses.fields(sensing_lib.SensingParams))
 
 
-def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None, film=False):
-    """Runs every experiment x method of one setting -> (env, trial rows, scenes/s, timings:
-    seconds building the env and policies, compiling, on the devices, gathering results and
-    building trial rows, clips).
+@dataclasses.dataclass
+class SettingRun:
+    """What :func:`evaluate_setting` returns for one setting.
 
-    ``film`` (with ``config.videos`` > 0): ``clips`` lists the trials
-    :class:`video.TrialPicker` picks, as (labels, row, slot_object, qpos (n_control, nq));
-    else it is empty.
+    timings: seconds building the env and policies, compiling, on the devices, gathering
+    results and building trial rows. clips: (labels, row, slot_object, qpos (n_control,
+    nq)) per trial :class:`video.TrialPicker` picked (empty unless filmed). first_views:
+    scene index -> (slot_object (num_objects,), qpos (nq,)) of the first experiment's
+    scenes below ``config.figure_scenes`` as first observed (for ``grasps.png``)."""
+
+    env: clutter.ClutterEnv
+    rows: list
+    scenes_per_s: float
+    timings: dict
+    clips: list
+    first_views: dict
+
+
+def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache=None, film=False) -> SettingRun:
+    """Runs every experiment x method of one setting.
+
+    ``film`` (with ``config.videos`` > 0): the clips of the trials
+    :class:`video.TrialPicker` picks.
 
     ``cache`` (a dict; default: this module's) reuses the compiled runner of an
     earlier setting or run that resolves to the same env and runner config, so a process
@@ -313,7 +328,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     keys_of = {e: scene_keys(config.seed, e, 0, scenes) for e in range(len(config.experiments))}
     rows, t0, scenes_done, host_s = [], time.perf_counter(), 0, 0.0
     picker = video.TrialPicker(int(config.videos)) if film and _films(config) else None
-    clips = []
+    clips, first_views = [], {}
     for start in range(0, len(work), chunk):
         items = work[start : start + chunk]
         padded = items + [items[-1]] * (chunk - len(items))  # to the compiled size; dropped below
@@ -330,6 +345,9 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
             part = jax.tree_util.tree_map(lambda x, i=i, n=n: x[i : i + n], episode)
             new_rows = trial_rows(part, env, experiment=exp, method=method, first_scene=items[i][1], seed=config.seed,
                                   setting_index=setting_index)
+            for j in range(n) if c == 0 else ():  # the first experiment's scenes (all methods see them alike)
+                if items[i + j][1] < int(config.figure_scenes):
+                    first_views[items[i + j][1]] = (np.asarray(episode.slot_object[i + j]), np.asarray(episode.first_qpos[i + j]))
             for r in new_rows if picker is not None else ():
                 labels = picker.offer(r)
                 if labels:
@@ -345,7 +363,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     # runner; setup (the env, and the policies where this setting built the runner) and
     # trial rows are this setting's.
     timings = dict(run_chunk.timings, rows_s=host_s, setup_s=setup_s)
-    return env, rows, scenes_done / (time.perf_counter() - t0), timings, clips
+    return SettingRun(env, rows, scenes_done / (time.perf_counter() - t0), timings, clips, first_views)
 
 
 def validate_config(config):
@@ -383,11 +401,12 @@ def run(config, progress_bar=True) -> dict:
     with tqdm(total=total, unit="scene", disable=not (progress_bar and is_main), desc="eval") as bar:
         for i, setting in enumerate(settings):
             # Clips come from the last setting (the one ``grasps.png`` draws).
-            env, rows, rate, timings, clips = evaluate_setting(config, setting, i, bar, film=i == len(settings) - 1)
+            done = evaluate_setting(config, setting, i, bar, film=i == len(settings) - 1)
+            env, rows = done.env, done.rows
             summary = report.summarize(rows, config.protocol, env.object_names)
             summary["setting"] = dict(setting or {})
-            summary["scenes_per_s"] = rate
-            summary["timings"] = timings
+            summary["scenes_per_s"] = done.scenes_per_s
+            summary["timings"] = done.timings
             summaries.append(summary)
             all_rows += rows
             if is_main and i < len(settings) - 1:
@@ -397,9 +416,9 @@ def run(config, progress_bar=True) -> dict:
                 _write_outputs(config, env, partial, summaries, all_rows, figures=False)
     result = _result(config, env, summaries, all_rows, time.perf_counter() - t0, complete=True)
     if is_main:
-        if clips:
-            result["videos"] = write_videos(env, clips, os.path.join(config.workdir, "videos"), tuple(config.video_size))
-        _write_outputs(config, env, result, summaries, all_rows)
+        if done.clips:
+            result["videos"] = write_videos(env, done.clips, os.path.join(config.workdir, "videos"), tuple(config.video_size))
+        _write_outputs(config, env, result, summaries, all_rows, first_views=done.first_views)
     return result
 
 
@@ -420,9 +439,9 @@ def _result(config, env, summaries, rows, wall, complete) -> dict:
     return result
 
 
-def _write_outputs(config, env, result, summaries, rows, figures=True):
+def _write_outputs(config, env, result, summaries, rows, figures=True, first_views=None):
     """trials.jsonl, summary.json and summary.md; with ``figures``, also success.png and
-    grasps.png."""
+    (with ``first_views``, :class:`SettingRun`'s) grasps.png."""
     w = config.workdir
     with open(os.path.join(w, "trials.jsonl"), "w") as f:
         for r in rows:
@@ -447,9 +466,9 @@ def _write_outputs(config, env, result, summaries, rows, figures=True):
     if not figures:
         return
     report.success_plot(summaries[-1], os.path.join(w, "success.png"))
-    if int(config.figure_scenes) > 0:
-        last = len(summaries) - 1  # the setting ``env`` belongs to
-        grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last])
+    if first_views:
+        last = len(summaries) - 1  # the setting ``env`` and the views belong to
+        grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last], first_views)
 
 
 def write_videos(env, clips, out_dir, size=(320, 240), frame_stride=5):
@@ -504,31 +523,30 @@ def pad_footprints(grasp: dict, pcfg: planner.PlannerConfig):
     return pads
 
 
-def grasp_figure(env, config, path, rows):
-    """Where the fingers went: for the first few scenes of the first experiment (one column
-    each) and every method (one row each), the scene's first depth image with each
-    attempt's two pad footprints at the commanded opening, coloured by outcome (ok, blocked,
-    missed, slipped; grey: other) and numbered in attempt order."""
+def grasp_figure(env, config, path, rows, first_views):
+    """Where the fingers went: for the first experiment's scenes in ``first_views`` (one
+    column each; :class:`SettingRun`'s) and every method (one row each), the scene's exact
+    depth image as first observed, cast on the host (:meth:`ClutterEnv.host_observe`: no
+    compilation), with each attempt's two pad footprints at the commanded opening, coloured
+    by outcome (ok, blocked, missed, slipped; grey: other) and numbered in attempt order."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
 
-    n = int(config.figure_scenes)
+    scenes = sorted(first_views)
+    n = len(scenes)
     exp = config.experiments[0]
-    mask = jnp.asarray(env.object_mask(exp))
-    first = scene.jit(lambda k: env.observe(env.reset(protocols.reset_key(config.protocol, k), mask)))
     pcfg = env.planner_config()
     methods = list(config.methods)
-    keys = scene_keys(config.seed, 0, 0, n)
     fig, axes = plt.subplots(len(methods), n, figsize=(3.6 * n, 2.9 * len(methods)), squeeze=False)
-    for i in range(n):
-        depth = np.asarray(first(keys[i])[0])
+    for i, s in enumerate(scenes):
+        depth, _ = env.host_observe(*first_views[s])
         for j, m in enumerate(methods):
             ax = axes[j, i]
             ax.imshow(np.where(depth > 0, depth, np.nan), cmap="gray_r")
-            tried = [r for r in rows if r["experiment"] == exp and r["method"] == m and r["scene"] == i and r["counted"]]
+            tried = [r for r in rows if r["experiment"] == exp and r["method"] == m and r["scene"] == s and r["counted"]]
             for r in tried:
                 if r["reason"] == "invalid_grasp":
                     continue
@@ -536,7 +554,7 @@ def grasp_figure(env, config, path, rows):
                 for pad in pad_footprints(r["grasp"], pcfg):
                     ax.add_patch(Polygon(pad, closed=True, fill=False, edgecolor=colour, lw=1.4))
                 ax.text(r["grasp"]["u"], r["grasp"]["v"], str(r["attempt"] + 1), color=colour, fontsize=7, ha="center", va="center")
-            ax.set_title(f"{m}, scene {i}", fontsize=9)
+            ax.set_title(f"{m}, scene {s}", fontsize=9)
             ax.axis("off")
     handles = [plt.Line2D([], [], color=c, label=k) for k, c in OUTCOME_COLOURS.items()]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)

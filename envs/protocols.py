@@ -73,6 +73,7 @@ class Episode:
     slot_object: jax.Array  # (num_objects,) object index of each slot
     placement_ok: jax.Array  # bool: the scene sampler placed every object
     removed: jax.Array  # (num_objects,) bool: grasped and taken away
+    first_qpos: jax.Array  # (nq,) the pose the scene was first observed in (after its reset)
 
 
 def _choose(policies, method_index, depth, seg, key):
@@ -151,6 +152,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     n = int(env.config.num_objects)
     k_reset, k_order, k_steps = _episode_keys("paper", key)
     state = env.reset(k_reset, object_mask, gap_m)
+    first_qpos = state.data.qpos
     order = jax.random.permutation(k_order, n) + 1
 
     def attempt(state, inputs):
@@ -167,7 +169,7 @@ def paper_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
         return _keep(attempted, new_state, state), (entry, info.qpos_trace)
 
     state, (attempts, qpos) = jax.lax.scan(attempt, state, (order, jax.random.split(k_steps, n)))
-    episode = Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+    episode = Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n), first_qpos)
     return (episode, qpos) if record else episode
 
 
@@ -180,6 +182,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
     max_attempts = 2 * n + 1
     k_reset, k_steps = _episode_keys("clear", key)
     state = env.reset(k_reset, object_mask, gap_m)
+    first_qpos = state.data.qpos
 
     def attempt(carry, k):
         state, failures, done = carry
@@ -198,7 +201,7 @@ def clear_episode(env: clutter.ClutterEnv, policies: Sequence, method_index, key
 
     init = (state, jnp.int32(0), ~jnp.any(state.present))
     (state, _, _), (attempts, qpos) = jax.lax.scan(attempt, init, jax.random.split(k_steps, max_attempts))
-    episode = Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n))
+    episode = Episode(attempts, state.slot_object, state.placement_ok, _removed(attempts, n), first_qpos)
     return (episode, qpos) if record else episode
 
 

@@ -192,3 +192,16 @@ def test_depth_model_in_the_camera(env, observe):
     # 0.4 px, is under a pixel (tests/test_sensing.py has one at 320 x 240), so no holes.
     assert k.fx * 0.05 * (1 / (h - 0.05) - 1 / h) < 1
     assert np.all(noisy[exact > 0] > 0)
+
+
+@pytest.mark.slow
+def test_host_images_equal_the_compiled_observation(env, observe):
+    """C MuJoCo's rays on the host see what observe() sees in the same world: the same
+    slots in every pixel but a few on an edge, depth within float32 rounding."""
+    state = _state_with(env, [(0.02, 0.01, 0.3), (0.11, -0.06, -0.7)])
+    depth, seg = (np.asarray(x) for x in observe(state))
+    host_depth, host_seg = env.host_observe(np.asarray(state.slot_object), np.asarray(state.data.qpos))
+    assert host_depth.shape == depth.shape and host_depth.dtype == np.float32 and host_seg.dtype == np.int32
+    assert np.mean(host_seg == seg) > 0.998 and set(np.unique(seg)) == {0, 1, 2}
+    same = host_seg == seg
+    np.testing.assert_allclose(host_depth[same], depth[same], atol=1e-5)

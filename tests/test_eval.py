@@ -90,11 +90,25 @@ def assert_same_scenes(rows, reference):
         assert objects.get((r["scene"], r["slot"]), r["object"]) == r["object"], r
 
 
+FIRST_VIEWS = {}  # grasps.png's scenes of the paper run, as grasp_figure got them
+
+
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory, four_device_run):
     workdir = tmp_path_factory.mktemp("paper")
     c = tiny_config(workdir)
-    return c, evaluation.run(c, progress_bar=False)
+    c.figure_scenes = 2
+    real = evaluation.grasp_figure
+
+    def keeping_the_views(env, config, path, rows, first_views):
+        FIRST_VIEWS.update(first_views)
+        return real(env, config, path, rows, first_views)
+
+    evaluation.grasp_figure = keeping_the_views
+    try:
+        return c, evaluation.run(c, progress_bar=False)
+    finally:
+        evaluation.grasp_figure = real
 
 
 @pytest.mark.slow
@@ -143,6 +157,18 @@ def test_paper_protocol_summary_and_trials(paper_run):
     assert all(r["solver_limit_steps"] is None for r in rows) and "solver_limit" not in e
     assert all(r["overflow_steps"] is None for r in rows) and "overflow" not in e
     assert os.path.getsize(os.path.join(c.workdir, "success.png")) > 1000
+    # grasps.png draws each scene as first observed: the objects its trials name, at rest on
+    # the table (the host's rays see them, no compiled observation).
+    assert os.path.getsize(os.path.join(c.workdir, "grasps.png")) > 1000 and sorted(FIRST_VIEWS) == [0, 1]
+    env = evaluation.make_env(c)
+    for r in (r for r in rows if r["slot"] >= 1):
+        slot_object, qpos = FIRST_VIEWS[r["scene"]]
+        assert env.object_names[slot_object[r["slot"] - 1]] == r["object"] and np.all(np.isfinite(qpos))
+    firsts = [r for r in rows if r["attempt"] == 0 and r["counted"]]  # their targets were in the first view
+    for r in firsts:
+        _, seg = env.host_observe(*FIRST_VIEWS[r["scene"]])
+        assert r["slot"] in set(np.unique(seg)), r
+    assert firsts
     # Where the wall time went: one compilation, then device calls, gathers and trial rows.
     t = summary["timings"]
     assert t["calls"] == 2 and t["compile_s"] > 0 and t["device_s"] > 0 and t["rows_s"] >= 0
