@@ -38,7 +38,7 @@ from idt_jax import policies as policies_lib
 
 TARGET = "brown_brick"
 NEIGHBOURS = ("board_eraser", "green_box", "red_block", "apple", "tomato_soup_can", "sprite_can")
-METHODS = ("idt", "maf", "pca")
+METHODS = ("idt", "idt_aimed", "maf", "pca")
 RING_WIDTH_MM = 20.0  # PlannerConfig.margin_m
 
 

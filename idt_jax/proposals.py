@@ -10,6 +10,8 @@ to the middle of the chord, sets the depth and decides validity.
 * :func:`propose_idt_plus` (beyond the paper): :func:`propose_idt` with the tile measured
   from the planned finger-tip depth, so its GPEM judges neighbours by whether the pads
   would hit them.
+* :func:`propose_idt_aimed` (beyond the paper): :func:`propose_idt` with each angle class
+  aimed, in metres, at the ring cell it stands for (:func:`aim_at_ring_cells`).
 
 Every proposal sees the object through a :class:`Window` of samples and returns one
 :class:`Proposal`. Pure and jit-able.
@@ -87,11 +89,43 @@ class Proposal:
     alt_free: jax.Array
 
 
-def _tile_alternatives(ring_free, layout, rotation):
+def _tile_alternatives(ring_free, layout, rotation, aim=None):
     """(image angles, free) of every class of ``layout``, in image radians, from which ring
-    cells are free ((R,) bool)."""
+    cells are free ((R,) bool); ``aim`` (optional) maps the object-frame class angles first."""
     cls = jnp.asarray(datagen.class_angles_rad(layout))
+    cls = cls if aim is None else aim(cls)
     return camera_lib.wrap_half_pi(cls + rotation), _free_classes(ring_free, layout)
+
+
+def aim_at_ring_cells(angle, half_width, half_length, margin):
+    """IAF17 angle classes as metric directions: object-frame angle(s) (radians, 0 = across
+    the minor axis, as the GPEM outputs them) -> the direction from the area's centre to the
+    centre of the ring cell each class stands for, in the box's own proportions.
+
+    In the tile every cell is the same square, so class k (k x 22.5 degrees) points at ring
+    cell k. On the object the ring's columns are ``margin``, the width in thirds, ``margin``
+    (rows likewise with the length): the 22.5-degree line of a 50 x 74 mm box leaves through
+    the long side's middle third, not the outer third whose cell the GPEM found free. Class
+    angles 0, 22.5, 45, 67.5 and 90 degrees map to the directions of the cells' centres
+    (w/2 + m/2, 0), (w/2 + m/2, l/3), (w/2 + m/2, l/2 + m/2), (w/3, l/2 + m/2) and
+    (0, l/2 + m/2); angles between them linearly, negative ones by symmetry. (Even in the
+    square tile the cells' centres lie at 0, 26.6, 45, 63.4 and 90 degrees: the classes are
+    nominal directions.) ``half_width``, ``half_length``, ``margin``: one length unit
+    (pixels or metres), broadcastable."""
+    side_x, side_y = half_width + margin / 2, half_length + margin / 2  # the ring's middle lines
+    nodes = jnp.stack([
+        jnp.zeros_like(side_x),
+        jnp.arctan2(2 * half_length / 3, side_x),
+        jnp.arctan2(side_y, side_x),
+        jnp.arctan2(side_y, 2 * half_width / 3),
+        jnp.full_like(side_x, np.pi / 2),
+    ])
+    a = jnp.abs(camera_lib.wrap_half_pi(angle))
+    step = np.pi / 8
+    k = jnp.clip(jnp.floor(a / step).astype(jnp.int32), 0, 3)
+    t = a / step - k
+    aimed = nodes[k] * (1 - t) + nodes[k + 1] * t
+    return camera_lib.wrap_half_pi(jnp.sign(camera_lib.wrap_half_pi(angle)) * aimed)
 
 
 def _ring_free_of_tile(tile, layout, threshold_m):
@@ -182,6 +216,13 @@ def propose_idt(win: Window, model, config) -> Proposal:
     return _propose_iaf17(win, model, config, tip_referenced=False)
 
 
+def propose_idt_aimed(win: Window, model, config) -> Proposal:
+    """:func:`propose_idt` with the GPEM's angle, and the too-wide fallback's free classes,
+    aimed at the ring cells they stand for in the chosen area's proportions
+    (:func:`aim_at_ring_cells`); the same tile and the same GPEM."""
+    return _propose_iaf17(win, model, config, tip_referenced=False, aimed=True)
+
+
 def propose_idt_plus(win: Window, model, config) -> Proposal:
     """:func:`propose_idt` with a tip-referenced tile (:func:`idt_jax.tiles.normalise_to_level`
     at the planned finger-tip depth below the chosen area's top): its GPEM (trained on
@@ -191,7 +232,7 @@ def propose_idt_plus(win: Window, model, config) -> Proposal:
     return _propose_iaf17(win, model, config, tip_referenced=True)
 
 
-def _propose_iaf17(win: Window, model, config, tip_referenced: bool) -> Proposal:
+def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool = False) -> Proposal:
     layout = tiles_lib.IAF17
     geo, pixel = win.geometry, win.pixel
     xmin, xmax, ymin, ymax = geo.box
@@ -225,8 +266,10 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool) -> Proposal
     else:
         image = tile.image
         ring_free = _ring_free_of_tile(tile, layout, config.obstacle_threshold_m)
-    alt_angles, alt_free = _tile_alternatives(ring_free, layout, phi)
+    aim = (lambda a: aim_at_ring_cells(a, halves[pick, 0], halves[pick, 1], win.margin_px)) if aimed else None
+    alt_angles, alt_free = _tile_alternatives(ring_free, layout, phi, aim)
     angle_obj = gpem.predict_angle(model, image[None])[0]
+    angle_obj = angle_obj if aim is None else aim(angle_obj)
     return Proposal(
         center=jnp.concatenate([geo.box_center[None], c_center])[pick],
         angle=camera_lib.wrap_half_pi(angle_obj + phi),
@@ -239,7 +282,8 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool) -> Proposal
     )
 
 
-PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca, "idt_plus": propose_idt_plus}
+PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca, "idt_plus": propose_idt_plus,
+             "idt_aimed": propose_idt_aimed}
 
 
 def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):

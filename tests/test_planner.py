@@ -689,3 +689,57 @@ def test_palm_policies_are_registered_and_turn_the_palm_check_on():
     assert policies._with_palm_check(context).planner_config.palm_check and not context.planner_config.palm_check
     with pytest.raises(ValueError, match="palm_width_m must be > 0"):
         PlannerConfig(palm_width_m=0.0)
+
+
+def ring_cell_centre(k, half_w, half_l, m):
+    """NumPy statement of DESIGN.md's IAF17 ring: the metric centre (x across the minor
+    axis, y along the major) of ring cell k (counter-clockwise from right of centre), from
+    the grid's column and row edges (margin, the width or length in thirds, margin)."""
+    xs = np.array([-half_w - m, -half_w, -half_w / 3, half_w / 3, half_w, half_w + m])
+    ys = np.array([-half_l - m, -half_l, -half_l / 3, half_l / 3, half_l, half_l + m])
+    # The ring's 16 cells in counter-clockwise order as (column, row) of the 5 x 5 grid,
+    # rows counted upwards from the bottom, starting at the cell right of centre.
+    ring = [(4, 2), (4, 3), (4, 4), (3, 4), (2, 4), (1, 4), (0, 4), (0, 3), (0, 2), (0, 1), (0, 0), (1, 0), (2, 0),
+            (3, 0), (4, 0), (4, 1)]
+    c, r = ring[k]
+    return (xs[c] + xs[c + 1]) / 2, (ys[r] + ys[r + 1]) / 2
+
+
+@pytest.mark.parametrize("half_w,half_l,m", [(25.0, 37.0, 20.0), (12.0, 40.0, 9.0), (30.0, 30.0, 20.0)])
+def test_aimed_classes_point_at_their_ring_cells(half_w, half_l, m):
+    """idt_aimed's mapping: every IAF17 class angle k x 22.5 degrees becomes the direction of
+    ring cell k's centre in the box's proportions (the cell the GPEM judged), continuous in
+    between, odd in the angle."""
+    from idt_jax.proposals import aim_at_ring_cells
+
+    classes = np.deg2rad(np.arange(-3, 5) * 22.5).astype(np.float32)  # -67.5 .. 90
+    aimed = np.asarray(aim_at_ring_cells(jnp.asarray(classes), half_w, half_l, m))
+    for k, a in zip(np.arange(-3, 5) % 16, aimed):
+        x, y = ring_cell_centre(int(k), half_w, half_l, m)
+        expected = math.atan2(y, x)
+        diff = (a - expected + math.pi / 2) % math.pi - math.pi / 2  # the same closing line
+        assert abs(diff) < 1e-5, (k, math.degrees(a), math.degrees(expected))
+    fine = np.deg2rad(np.linspace(-89.0, 89.0, 357)).astype(np.float32)
+    mapped = np.asarray(aim_at_ring_cells(jnp.asarray(fine), half_w, half_l, m))
+    np.testing.assert_allclose(mapped, -mapped[::-1], atol=1e-6)
+    assert np.all(np.diff(mapped) > 0)  # monotone: no two classes swap sides
+
+
+@pytest.mark.slow
+def test_idt_aimed_plans_idt_grasps_aimed_at_their_cells():
+    """On the synthetic scene idt_aimed plans every object idt plans, each grasp on its own
+    object, and is a registered policy."""
+    from idt_jax import policies
+    from idt_jax.synthetic import draw_scene
+
+    depth, seg = draw_scene(np.random.default_rng(0))
+    assert "idt_aimed" in policies.names()
+    base = planner.plan_scene(depth, seg, method="idt", max_objects=5)
+    aimed = planner.plan_scene(depth, seg, method="idt_aimed", max_objects=5)
+    np.testing.assert_array_equal(np.asarray(aimed.valid), np.asarray(base.valid))
+    assert int(np.sum(np.asarray(aimed.valid))) >= 3
+    for i in np.flatnonzero(np.asarray(base.valid)):
+        assert int(seg[int(round(float(aimed.v[i]))), int(round(float(aimed.u[i])))]) == i + 1
+    policy = policies.make("idt_aimed", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
+    g = jax.jit(policy)(jnp.asarray(depth), jnp.asarray(seg), jax.random.PRNGKey(0))
+    assert bool(g.valid)
