@@ -8,10 +8,10 @@ neighbour's height above the free level, while the GPEM's generator draws obstac
 tile could not see"): such partly filled cells read as free, and IDT puts a pad on the
 neighbour although the neighbour is taller than any training obstacle's minimum.
 
-The scene: the brown brick (74 x 50 x 50 mm) under the camera, its long axis along world x,
-so PCA closes across its 50 mm width with the pads beside its long sides; one neighbour
-beside the +y long side at ``gap`` from it and ``offset`` along it, no other object. Each
-method plans the brick as the evaluation does (the target's mask, the shipped GPEMs, the
+The scene: the target (default the brown brick, 74 x 50 x 50 mm) under the camera, its long
+axis along world x, so PCA closes across its width with the pads beside its long sides; one
+neighbour beside the +y long side at ``gap`` from it and ``offset`` along it, no other
+object. Each method plans the target as the evaluation does (the target's mask, the shipped GPEMs, the
 env's camera and planner config); the ground-truth pad check (``ClutterEnv.gripper_free``)
 says whether the pads at the commanded pose overlap the neighbour. Per neighbour (height)
 and gap: how many of the offsets put a pad on it, per method, beside the largest step a
@@ -19,6 +19,7 @@ fully covered cell could read, height x (20 - gap) / 20.
 
     python experiments/partial_cells.py                  # 6 neighbours x 3 gaps x 5 offsets
     python experiments/partial_cells.py --gaps 3 6 10 14 --offsets -40 -20 0 20 40 --out result.json
+    python experiments/partial_cells.py --target green_box        # another box (90 x 60 x 40 mm)
 
 One compilation (the neighbour is data), then one call per case; CPU-sized.
 """
@@ -78,29 +79,30 @@ def make_case_fn(env):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--target", default=TARGET, help="a box-shaped object, its long axis along world x")
     ap.add_argument("--neighbours", nargs="+", default=list(NEIGHBOURS))
-    ap.add_argument("--gaps", nargs="+", type=float, default=[3.0, 6.0, 10.0], help="mm from the brick's long side")
+    ap.add_argument("--gaps", nargs="+", type=float, default=[3.0, 6.0, 10.0], help="mm from the target's long side")
     ap.add_argument("--offsets", nargs="+", type=float, default=[-40.0, -20.0, 0.0, 20.0, 40.0],
-                    help="mm of the neighbour's centre along the brick's long side")
+                    help="mm of the neighbour's centre along the target's long side")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    unknown = [n for n in args.neighbours if n not in objects.OBJECTS]
+    unknown = [n for n in [args.target, *args.neighbours] if n not in objects.OBJECTS]
     if unknown:
         ap.error(f"unknown objects {unknown}")
     if min(args.gaps) <= 0:
         ap.error("gaps must be > 0 mm (the objects may not touch)")
 
-    names = [TARGET] + [n for n in args.neighbours if n != TARGET]
+    names = [args.target] + [n for n in args.neighbours if n != args.target]
     env = envs.make("ur5_clutter", object_set=names, num_objects=2)
     case = make_case_fn(env)
-    brick_half_y = half_extent_y_m(TARGET)
+    target_half_y = half_extent_y_m(args.target)
     rows = []
 
     def plan(name, x, y):
         poses = np.array([[0.0, 0.0, 0.0], [x, y, 0.0]], np.float32)
         return jax.device_get(case(np.array([0, names.index(name)], np.int32), poses))
 
-    # The brick alone (its neighbour 0.25 m away, outside every method's window): each
+    # The target alone (its neighbour 0.25 m away, outside every method's window): each
     # method's own choice, the reference the rows below move from.
     alone = plan(args.neighbours[0], 0.0, 0.25)
     alone = {m: dict(angle_deg=round(float(np.degrees(alone[m]["angle"])), 1), width_mm=round(float(alone[m]["width"]) * 1000, 1),
@@ -108,7 +110,7 @@ def main():
     for name in args.neighbours:
         for gap in args.gaps:
             for offset in args.offsets:
-                out = plan(name, offset / 1000, brick_half_y + gap / 1000 + half_extent_y_m(name))
+                out = plan(name, offset / 1000, target_half_y + gap / 1000 + half_extent_y_m(name))
                 row = dict(neighbour=name, height_mm=round(objects.OBJECTS[name].height_m * 1000, 1), gap_mm=gap, offset_mm=offset)
                 for m in METHODS:
                     o = out[m]
@@ -121,9 +123,9 @@ def main():
             json.dump(dict(args=vars(args), alone=alone, rows=rows), f, indent=1)
 
     n_off = len(args.offsets)
-    print("\nThe brick alone: " + "; ".join(f"{m} {a['angle_deg']:g} deg, {a['width_mm']:g} mm, pads free {a['pads_free']}"
+    print(f"\nThe {args.target} alone: " + "; ".join(f"{m} {a['angle_deg']:g} deg, {a['width_mm']:g} mm, pads free {a['pads_free']}"
                                             for m, a in alone.items()))
-    print(f"\nPads on the neighbour, of {n_off} offsets along the brick's side (ground-truth pad check); "
+    print(f"\nPads on the neighbour, of {n_off} offsets along the target's side (ground-truth pad check); "
           f"step: the most a cell {RING_WIDTH_MM:.0f} mm wide can read, height x (20 - gap) / 20")
     print(f"| neighbour | height mm | gap mm | step mm | " + " | ".join(METHODS) + f" | idt angles (deg) at offsets {args.offsets} mm |")
     print("|---|---:|---:|---:|" + "---:|" * len(METHODS) + "---|")
