@@ -328,7 +328,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
     keys_of = {e: scene_keys(config.seed, e, 0, scenes) for e in range(len(config.experiments))}
     rows, t0, scenes_done, host_s = [], time.perf_counter(), 0, 0.0
     picker = video.TrialPicker(int(config.videos)) if film and _films(config) else None
-    clips, first_views = [], {}
+    clips, first_views, figure_scenes = [], {}, int(config.figure_scenes)
     for start in range(0, len(work), chunk):
         items = work[start : start + chunk]
         padded = items + [items[-1]] * (chunk - len(items))  # to the compiled size; dropped below
@@ -346,7 +346,7 @@ def evaluate_setting(config, setting=None, setting_index=0, progress=None, cache
             new_rows = trial_rows(part, env, experiment=exp, method=method, first_scene=items[i][1], seed=config.seed,
                                   setting_index=setting_index)
             for j in range(n) if c == 0 else ():  # the first experiment's scenes (all methods see them alike)
-                if items[i + j][1] < int(config.figure_scenes):
+                if items[i + j][1] < figure_scenes:
                     first_views[items[i + j][1]] = (np.asarray(episode.slot_object[i + j]), np.asarray(episode.first_qpos[i + j]))
             for r in new_rows if picker is not None else ():
                 labels = picker.offer(r)

@@ -11,8 +11,8 @@ neighbour although the neighbour is taller than any training obstacle's minimum.
 The scene: the target (default the brown brick, 74 x 50 x 50 mm) under the camera, its long
 axis along world x, so PCA closes across its width with the pads beside its long sides; one
 neighbour beside the +y long side at ``gap`` from it and ``offset`` along it, no other
-object. Each method plans the target as the evaluation does (the target's mask, the shipped GPEMs, the
-env's camera and planner config); the ground-truth pad check (``ClutterEnv.gripper_free``)
+object. Each method plans the target as the evaluation does (the target's mask, the shipped
+GPEMs, the env's camera and planner config); the ground-truth pad check (``ClutterEnv.gripper_free``)
 says whether the pads at the commanded pose overlap the neighbour. Per neighbour (height)
 and gap: how many of the offsets put a pad on it, per method, beside the largest step a
 fully covered cell could read, height x (20 - gap) / 20.

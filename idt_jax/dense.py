@@ -28,7 +28,6 @@ proposal mix (planner grasps and random ones) sets which angles those are.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Sequence
 
@@ -95,13 +94,6 @@ class DenseModel:
         return dict(kind="dense", features=list(self.features), kernels=list(self.kernels), train_fx=self.train_fx)
 
 
-# One compiled program per architecture, as gpem's (why there); the values are those of
-# the eager init.
-@functools.partial(jax.jit, static_argnums=0)
-def _init_params(net, key, example):
-    return net.init(key, example)["params"]
-
-
 def init(key, features=(32, 16, 8), kernels=(9, 5, 3), train_fx: float = TRAIN_FX) -> DenseModel:
     if len(features) != len(kernels) or not features:
         raise ValueError(f"features {features} and kernels {kernels} must be non-empty and of one length")
@@ -111,7 +103,7 @@ def init(key, features=(32, 16, 8), kernels=(9, 5, 3), train_fx: float = TRAIN_F
         raise ValueError(f"train_fx must be > 0, got {train_fx}")
     model = DenseModel(params={}, features=tuple(int(f) for f in features), kernels=tuple(int(k) for k in kernels),
                        train_fx=float(train_fx))
-    params = _init_params(model.net, key, jnp.zeros((1, CROP_PX, CROP_PX), jnp.float32))
+    params = model_files.init_params(model.net, key, jnp.zeros((1, CROP_PX, CROP_PX), jnp.float32))
     return model.replace(params=params)
 
 

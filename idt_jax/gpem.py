@@ -122,21 +122,12 @@ def make_net(layout: TileLayout, head: str, features=(8, 16), kernel=3, dense=(6
     )
 
 
-# One compiled program per architecture (flax modules of equal fields are equal): flax's
-# eager init compiles a small program per initialiser and parameter shape (a fresh CPU
-# process: 5.9 s eager, 4.5 s compiled for the paper's GPEM); the values are the same
-# (tested).
-@functools.partial(jax.jit, static_argnums=0)
-def _init_params(net, key, example):
-    return net.init(key, example)["params"]
-
-
 def init(
     key, layout: TileLayout, head: str = "scalar", features=(8, 16), kernel=3, dense=(64,), input_pool=5
 ) -> GPEM:
     """A freshly initialised GPEM (architecture as :class:`GPEMNet`)."""
     net = make_net(layout, head, features, kernel, dense, input_pool)
-    params = _init_params(net, key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))
+    params = model_files.init_params(net, key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))
     return GPEM(
         params=params,
         layout_name=layout.name,

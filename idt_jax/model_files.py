@@ -5,6 +5,7 @@ both read and write through here."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import pathlib
@@ -29,6 +30,16 @@ def save(path, params, architecture: dict, metadata: dict | None = None) -> None
     path.with_suffix(".msgpack").write_bytes(blob)
     meta = {"architecture": architecture, **(metadata or {}), "sha256": hashlib.sha256(blob).hexdigest()}
     path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def init_params(net, key, example):
+    """A flax network's freshly initialised parameters for an ``example`` input, as one
+    compiled program per architecture (flax modules of equal fields are equal): flax's
+    eager init compiles a small program per initialiser and parameter shape (a fresh CPU
+    process: 5.9 s eager, 4.5 s compiled for the paper's GPEM); the values are the same
+    (tested in test_gpem and test_dense)."""
+    return net.init(key, example)["params"]
 
 
 def load(path, template_of: Callable[[dict, jax.Array], Any], what: str = "model") -> tuple[Any, dict]:

@@ -120,12 +120,13 @@ def aim_at_ring_cells(angle, half_width, half_length, margin):
         jnp.arctan2(side_y, 2 * half_width / 3),
         jnp.full_like(side_x, np.pi / 2),
     ])
-    a = jnp.abs(camera_lib.wrap_half_pi(angle))
+    wrapped = camera_lib.wrap_half_pi(angle)
+    a = jnp.abs(wrapped)
     step = np.pi / 8
     k = jnp.clip(jnp.floor(a / step).astype(jnp.int32), 0, 3)
     t = a / step - k
     aimed = nodes[k] * (1 - t) + nodes[k + 1] * t
-    return camera_lib.wrap_half_pi(jnp.sign(camera_lib.wrap_half_pi(angle)) * aimed)
+    return camera_lib.wrap_half_pi(jnp.sign(wrapped) * aimed)
 
 
 def _ring_free_of_tile(tile, layout, threshold_m):
