@@ -46,9 +46,13 @@ def command(spec, workroot):
     """(name, workdir, argv) of one run spec."""
     name, script, flags = parse(spec)
     workdir = os.path.join(workroot, name)
-    own_config = any(f == "--config" or f.startswith("--config=") for f in flags)
-    config = [] if own_config else [f"--config={os.path.join(ROOT, 'configs', name + '.py')}"]
-    return name, workdir, [sys.executable, os.path.join(ROOT, script), *config, f"--config.workdir={workdir}", *flags]
+    # ml_collections needs the config file's flag before any --config.KEY override.
+    own = [f for f in flags if f.startswith("--config=")]
+    if "--config" in flags:
+        raise SystemExit(f"{spec}: write --config=FILE as one word")
+    config = own[-1:] or [f"--config={os.path.join(ROOT, 'configs', name + '.py')}"]
+    rest = [f for f in flags if not f.startswith("--config=")]
+    return name, workdir, [sys.executable, os.path.join(ROOT, script), *config, f"--config.workdir={workdir}", *rest]
 
 
 def start(name, workdir, cmd, env):
