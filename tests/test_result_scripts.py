@@ -223,3 +223,14 @@ def test_run_evals_refuses_two_runs_of_one_name(tmp_path):
     proc = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "run_evals.py"), "--out", str(tmp_path),
                            "eval_paper", "eval_paper:--config.seed=1"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "must differ" in proc.stderr
+
+
+def test_run_evals_passes_a_runs_own_config_file_before_every_override():
+    """ml_collections refuses ``--config.KEY`` before ``--config=FILE``: the run's own file
+    goes first, then the workdir, then its other flags in their order."""
+    run_evals = script("run_evals")
+    name, workdir, argv = run_evals.command("t=train.py:--config.steps_per_draw=50 --config=configs/paper.py", "/w")
+    assert (name, workdir) == ("t", "/w/t")
+    assert argv[2:] == ["--config=configs/paper.py", "--config.workdir=/w/t", "--config.steps_per_draw=50"]
+    _, _, argv = run_evals.command("eval_paper", "/w")
+    assert argv[2:] == [f"--config={os.path.join(ROOT, 'configs', 'eval_paper.py')}", "--config.workdir=/w/eval_paper"]
