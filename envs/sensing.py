@@ -60,7 +60,8 @@ class DepthModel:
       enabled: use the model in the env's ``observe``.
       subpixel: RMS disparity error, pixels (D400 tuning guide: 0.08 typical).
       baseline_m: stereo baseline (D435: 0.050).
-      shadow: model the second imager's occlusion shadow (towards +u).
+      shadow: model the second imager's occlusion shadow (towards +u); data of the
+        compiled program like the numbers (:class:`SensingParams`).
       max_shadow_px: the widest shadow searched, pixels (a static loop bound).
       edge_jump_m: a neighbour this much nearer or farther makes a pixel an edge pixel.
       edge_dropout: probability an edge pixel reads 0.
@@ -121,11 +122,12 @@ def edge_mask(depth, edge_jump_m):
 class SensingParams:
     """The sensor models' numeric parameters as data (traced arrays under ``jit``): a sweep
     over them shares one compiled program. Same meaning and units as the fields of
-    :class:`DepthModel` and :class:`SegmentationModel` of the same names; the models' flags
-    and loop bounds (``enabled``, ``shadow``, ``max_shadow_px``, ``merge_gap_px``) stay
-    static."""
+    :class:`DepthModel` and :class:`SegmentationModel` of the same names (``shadow`` a bool
+    array); the models' ``enabled`` flags and loop bounds (``max_shadow_px``,
+    ``merge_gap_px``) stay static."""
 
     subpixel: jax.Array
+    shadow: jax.Array
     baseline_m: jax.Array
     edge_jump_m: jax.Array
     edge_dropout: jax.Array
@@ -141,7 +143,7 @@ def sensing_params(depth_model: DepthModel, segmentation_model=None) -> SensingP
     f = lambda x: jnp.asarray(x, jnp.float32)
     i = lambda x: jnp.asarray(x, jnp.int32)
     return SensingParams(
-        subpixel=f(depth_model.subpixel), baseline_m=f(depth_model.baseline_m), edge_jump_m=f(depth_model.edge_jump_m),
+        subpixel=f(depth_model.subpixel), shadow=jnp.asarray(bool(depth_model.shadow)), baseline_m=f(depth_model.baseline_m), edge_jump_m=f(depth_model.edge_jump_m),
         edge_dropout=f(depth_model.edge_dropout), quantum_m=f(depth_model.quantum_m), grow_px=i(seg.grow_px),
         merge_prob=f(seg.merge_prob), miss_prob=f(seg.miss_prob), miss_area_px=i(seg.miss_area_px),
     )
@@ -155,8 +157,8 @@ def realsense_depth(depth, key, focal_px: float, model: DepthModel = DepthModel(
     p = sensing_params(model) if params is None else params
     k_edge, k_noise = jax.random.split(key)
     holes = depth <= 0
-    if model.shadow:
-        holes |= shadow_mask(depth, focal_px, model, p.baseline_m)
+    # Data, not a compile-time branch: one compiled program serves runs with and without it.
+    holes |= shadow_mask(depth, focal_px, model, p.baseline_m) & p.shadow
     holes |= edge_mask(depth, p.edge_jump_m) & (jax.random.uniform(k_edge, depth.shape) < p.edge_dropout)
     out = depth + axial_noise_std(depth, focal_px, p) * jax.random.normal(k_noise, depth.shape)
     q = jnp.where(p.quantum_m > 0, p.quantum_m, 1.0)

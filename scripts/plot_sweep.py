@@ -4,8 +4,9 @@ scene-clustered 95% intervals (docs/density.png, docs/sensing.png).
     python scripts/plot_sweep.py workdirs/eval_density_0_1_2 workdirs/eval_density_3_4 \\
         --key gap_m --label "gap to the neighbour, mm (middle of the drawn range)" --out docs/density.png
 
-Each argument is a sweep's workdir (``summary.json``); their settings are pooled and sorted
-by the value of ``--key`` (a dotted setting field, e.g. ``segmentation_model.grow_px``). A
+Each argument is a sweep's workdir (``summary.json``); their settings that set ``--key`` (a
+dotted setting field, e.g. ``segmentation_model.grow_px``) are pooled and sorted by its value
+(a run of several sensing axes holds other settings too: those are left out, and said so). A
 value that is a (min, max) range is plotted at its middle; lengths named ``*_m`` in metres are
 plotted in mm (a density preset's name as its range). Prints the table it plots (Markdown) as well.
 """
@@ -30,11 +31,16 @@ def points(paths, key):
             summary = json.load(f)
         if summary.get("complete") is False:  # a sweep stopped midway: its later settings are missing
             print(f"{path}: incomplete sweep, {len(summary.get('settings', []))} settings written", file=sys.stderr)
-        for setting in summary.get("settings", [summary]):
-            flat = report._flat(setting.get("setting", {}))
-            if key not in flat:
-                raise SystemExit(f"{path}: a setting without {key!r}: {setting.get('setting')}")
-            value = flat[key]
+        settings = summary.get("settings", [summary])
+        # A run of several axes (configs/eval_sensing.py:noise,grow) plots one axis at a time:
+        # its levels are the settings that set the key.
+        held = [s for s in settings if key in report._flat(s.get("setting", {}))]
+        if not held:
+            raise SystemExit(f"{path}: no setting sets {key!r}")
+        if len(held) < len(settings):
+            print(f"{path}: {len(settings) - len(held)} of {len(settings)} settings do not set {key!r}: left out", file=sys.stderr)
+        for setting in held:
+            value = report._flat(setting.get("setting", {}))[key]
             if key == "gap_m" and isinstance(value, str):  # a density preset's name
                 value = clutter.gap_range(value)
             x = sum(value) / len(value) if isinstance(value, (list, tuple)) else float(value)

@@ -138,8 +138,41 @@ def test_sensing_sweep_enables_its_model_and_sweeps_one_field():
     c = sensing.get_config("grow")
     assert c.env.segmentation_model["enabled"] and [s["segmentation_model"]["grow_px"] for s in c.sweep] == [-2, -1, 0, 1, 2]
     assert sensing.get_config("miss").env.segmentation_model["miss_area_px"] == 400
-    with pytest.raises(ValueError, match="axis must be one of"):
-        sensing.get_config("blur")
+    for bad in ("blur", "grow,grow", "noise,"):
+        with pytest.raises(ValueError, match="axis must be one of"):
+            sensing.get_config(bad)
+
+
+def test_sensing_axes_in_one_run_measure_what_their_own_runs_would():
+    """noise,grow in one run (one compilation): both models on, the depth model's terms off
+    in the config, each noise level setting all four of them (the D435 defaults beside its
+    disparity error), each grow level setting only its own field: the seg axis sees exact
+    depth, the noise axis exact masks (grow 0). Every level's env differs from the
+    single-axis run's only in runtime data."""
+    from envs import clutter, evaluation, sensing as sensing_lib
+
+    sensing = importlib.import_module("configs.eval_sensing")
+    both, alone = sensing.get_config("noise,grow"), {a: sensing.get_config(a) for a in ("noise", "grow")}
+    assert both.env.depth_model.enabled and both.env.segmentation_model.enabled
+    assert len(both.sweep) == len(alone["noise"].sweep) + len(alone["grow"].sweep)
+    assert both.workdir != alone["noise"].workdir
+    d435 = sensing_lib.DepthModel()
+    for setting, own in zip(both.sweep, alone["noise"].sweep + alone["grow"].sweep):
+        merged = evaluation._merged(both.env.to_dict(), setting)
+        single = evaluation._merged((alone["noise"] if "depth_model" in own else alone["grow"]).env.to_dict(), own)
+        params = lambda d: sensing_lib.sensing_params(sensing_lib.DepthModel(**d["depth_model"]),
+                                                      sensing_lib.SegmentationModel(**d["segmentation_model"]))
+        got, want = params(merged), params(single)
+        if "segmentation_model" in own:  # the single grow run has its depth model off: exact depth
+            assert (float(got.subpixel), bool(got.shadow), float(got.edge_dropout), float(got.quantum_m)) == (0, False, 0, 0)
+            assert int(got.grow_px) == int(want.grow_px)
+        else:  # the single noise run has its masks exact
+            assert float(got.subpixel) == float(want.subpixel) and bool(got.shadow) == d435.shadow
+            assert (float(got.edge_dropout), float(got.quantum_m)) == pytest.approx((d435.edge_dropout, d435.quantum_m))
+            assert (int(got.grow_px), float(got.merge_prob), float(got.miss_prob)) == (0, 0.0, 0.0)
+    sig = lambda s: evaluation._without_runtime_data(_env_config(**evaluation._merged(both.env.to_dict(), s)))
+    assert len({sig(s) for s in both.sweep}) == 1
+    assert clutter.default_config().depth_model.shadow is True
 
 
 # Rays one vmapped call casts in one pass (worlds x pixels / ray_chunks): each is tested

@@ -121,6 +121,24 @@ def test_plot_sweep_says_when_a_sweep_stopped_midway(tmp_path, capsys):
     assert "incomplete sweep, 1 settings written" in capsys.readouterr().err
 
 
+def test_plot_sweep_picks_one_axis_of_a_run_of_several(tmp_path, capsys):
+    """A run of two sensing axes: --key takes the settings that set it, says how many it left
+    out, and refuses a key no setting sets."""
+    entry = {"success_rate": 0.5, "successes": 5, "trials": 10, "ci95": [0.2, 0.8], "ci95_scenes": [0.2, 0.8]}
+    level = lambda setting: {"setting": setting, "experiments": {"exp1": {"idt": entry}}}
+    settings = [level({"depth_model": {"subpixel": x, "shadow": True}}) for x in (0.08, 0.0)]
+    settings += [level({"segmentation_model": {"grow_px": k}}) for k in (1, -1, 0)]
+    os.makedirs(tmp_path / "a")
+    with open(tmp_path / "a" / "summary.json", "w") as f:
+        json.dump({"protocol": "paper", "settings": settings}, f)
+    plot = script("plot_sweep")
+    assert [label for _, label, _ in plot.points([str(tmp_path / "a")], "segmentation_model.grow_px")] == ["-1", "0", "1"]
+    assert "2 of 5 settings do not set 'segmentation_model.grow_px'" in capsys.readouterr().err
+    assert [label for _, label, _ in plot.points([str(tmp_path / "a")], "depth_model.subpixel")] == ["0", "0.08"]
+    with pytest.raises(SystemExit, match="no setting sets"):
+        plot.points([str(tmp_path / "a")], "segmentation_model.merge_prob")
+
+
 def test_match_trials_pairs_attempts_within_the_scenes_both_runs_hold():
     def attempt(scene, t, reason="ok", obj="apple"):
         r = row(0, "idt", scene, reason == "ok", obj=obj)

@@ -94,8 +94,23 @@ def test_the_parameters_are_data_of_one_compiled_program():
     depth = jnp.asarray(np.where(rng.random((24, 32)) < 0.3, 0.55, 0.65), jnp.float32)
     base = sensing.DepthModel(enabled=True)
     run = jax.jit(lambda p: sensing.realsense_depth(depth, KEY, F, base, p))
-    for levels in (dict(), dict(subpixel=0.2), dict(edge_dropout=1.0, quantum_m=0.0), dict(baseline_m=0.1)):
+    for levels in (dict(), dict(subpixel=0.2), dict(edge_dropout=1.0, quantum_m=0.0), dict(baseline_m=0.1), dict(shadow=False)):
         fixed = sensing.DepthModel(enabled=True, **levels)
         got = run(sensing.sensing_params(fixed))
         np.testing.assert_allclose(np.asarray(got), np.asarray(sensing.realsense_depth(depth, KEY, F, fixed)), atol=1e-6)
     assert run._cache_size() == 1
+
+
+def test_every_term_off_as_data_is_the_exact_image():
+    """A run of several sensing axes keeps the depth model on and turns its terms off by
+    data (configs/eval_sensing.py's DEPTH_OFF): the compiled model then returns the
+    ray caster's image bit for bit, as the model switched off does."""
+    from configs import eval_sensing
+
+    rng = np.random.default_rng(2)
+    depth = jnp.asarray(np.where(rng.random((24, 32)) < 0.3, 0.55, np.where(rng.random((24, 32)) < 0.1, 0.0, 0.65)),
+                        jnp.float32)
+    run = jax.jit(lambda p: sensing.realsense_depth(depth, KEY, F, sensing.DepthModel(enabled=True), p))
+    off = sensing.DepthModel(enabled=True, **eval_sensing.DEPTH_OFF)
+    np.testing.assert_array_equal(np.asarray(run(sensing.sensing_params(off))), np.asarray(depth))
+    assert np.any(np.asarray(run(sensing.sensing_params(sensing.DepthModel(enabled=True)))) != np.asarray(depth))
