@@ -15,6 +15,8 @@ a ``--config=...`` among the flags replaces ``configs/NAME.py``. With ``--one_at
 (counted from this script's start) and is stopped when that is spent; a run that would get
 less than ``--min_run_s`` is skipped. A stopped run is packed like a finished one, so a
 device call that runs out of time still returns what its runs wrote.
+``--check`` only parses every run's flags as its script would (the config file, then each
+override) and names the runs that fail: run it here before a device call.
 Writes ``OUT/NAME.tgz`` only (one file per run: a device machine returns few files) holding
 the workdir (written under ``--workroot``: summary.json, summary.md, trials.jsonl, plots,
 the run's log with its wall time), and prints each run's summary table and wall time last.
@@ -109,6 +111,31 @@ def run_one_at_a_time(runs, out, env, deadline, min_run_s):
     return reports
 
 
+# Parses a run's flags as its script does (absl and ml_collections' config flag, the
+# overrides applied to the loaded config) and stops there: an override before its file, an
+# unknown field or a value of the wrong type fails here, not after a device call started.
+_PARSE_ONLY = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from absl import flags
+from ml_collections import config_flags
+config = config_flags.DEFINE_config_file("config", None, lock_config=True)
+flags.FLAGS(["run"] + sys.argv[2:], known_only=True)
+print(config.value.workdir)
+"""
+
+
+def check(runs) -> list:
+    """-> an error line per run whose flags do not parse (empty: all parse)."""
+    errors = []
+    for name, _, cmd in runs:
+        proc = subprocess.run([sys.executable, "-c", _PARSE_ONLY, ROOT, *cmd[2:]], cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0:
+            last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+            errors.append(f"{name}: {last}")
+    return errors
+
+
 def main():
     t_start = time.perf_counter()
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -117,6 +144,7 @@ def main():
     p.add_argument("--one_at_a_time", action="store_true", help="run in order, each alone, within --deadline_s")
     p.add_argument("--deadline_s", type=float, default=math.inf, help="seconds from start after which runs stop")
     p.add_argument("--min_run_s", type=float, default=60.0, help="skip a run that would get less than this")
+    p.add_argument("--check", action="store_true", help="only parse every run's flags (a few seconds each); exit 1 if any fails")
     p.add_argument("runs", nargs="+", help="NAME[=SCRIPT][:FLAGS]")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -125,6 +153,10 @@ def main():
     names = [name for name, *_ in runs]
     if len(set(names)) != len(names):
         p.error(f"run names must differ (each names its workdir and tarball): {names}")
+    if a.check:
+        errors = check(runs)
+        print("\n".join(errors) if errors else f"all {len(runs)} runs' flags parse")
+        sys.exit(1 if errors else 0)
     if a.one_at_a_time:
         reports = run_one_at_a_time(runs, a.out, env, t_start + a.deadline_s, a.min_run_s)
     else:

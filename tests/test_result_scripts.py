@@ -252,3 +252,21 @@ def test_run_evals_passes_a_runs_own_config_file_before_every_override():
     assert argv[2:] == ["--config=configs/paper.py", "--config.workdir=/w/t", "--config.steps_per_draw=50"]
     _, _, argv = run_evals.command("eval_paper", "/w")
     assert argv[2:] == [f"--config={os.path.join(ROOT, 'configs', 'eval_paper.py')}", "--config.workdir=/w/eval_paper"]
+
+
+def test_run_evals_check_parses_every_runs_flags_without_running_them(tmp_path):
+    """--check: a misspelt field and a value of the wrong type are named per run before any
+    run starts; nothing is written to --out."""
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, os.path.join(ROOT, "scripts", "run_evals.py"), "--out", str(out), "--check",
+         "good=eval.py:--config=configs/eval_quick.py --config.env.camera_caster=culled",
+         "typo=eval.py:--config=configs/eval_quick.py --config.env.camera_castr=culled",
+         "type=eval.py:--config=configs/eval_quick.py --config.scenes=many"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert [line.split(":")[0] for line in lines] == ["typo", "type"]
+    assert "camera_castr" in lines[0] and "many" in lines[1]
+    assert not os.listdir(out)
