@@ -27,6 +27,7 @@ Side by side, the processes share the card, so each allocates GPU memory on dema
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import shlex
@@ -111,29 +112,38 @@ def run_one_at_a_time(runs, out, env, deadline, min_run_s):
     return reports
 
 
-# Parses a run's flags as its script does (absl and ml_collections' config flag, the
+# Parses each run's flags as its script does (absl and ml_collections' config flag, the
 # overrides applied to the loaded config) and stops there: an override before its file, an
 # unknown field or a value of the wrong type fails here, not after a device call started.
+# One process for all runs, each with its own flag registry (the config flag finds its
+# overrides in the argv it is given): the imports are paid once.
 _PARSE_ONLY = """
-import sys
+import json, sys
 sys.path.insert(0, sys.argv[1])
 from absl import flags
 from ml_collections import config_flags
-config = config_flags.DEFINE_config_file("config", None, lock_config=True)
-flags.FLAGS(["run"] + sys.argv[2:], known_only=True)
-print(config.value.workdir)
+for argv in json.load(sys.stdin):
+    argv = ["run"] + argv
+    registry = flags.FlagValues()
+    config = config_flags.DEFINE_config_file("config", None, flag_values=registry, lock_config=True, sys_argv=argv)
+    try:
+        registry(argv, known_only=True)
+        config.value.workdir
+        answer = None
+    except BaseException as e:  # absl's parse errors, a config file that raises, SystemExit
+        answer = f"{type(e).__name__}: {e}".splitlines()[0][:300]
+    print(json.dumps(answer), flush=True)
 """
 
 
 def check(runs) -> list:
     """-> an error line per run whose flags do not parse (empty: all parse)."""
-    errors = []
-    for name, _, cmd in runs:
-        proc = subprocess.run([sys.executable, "-c", _PARSE_ONLY, ROOT, *cmd[2:]], cwd=ROOT, capture_output=True, text=True)
-        if proc.returncode != 0:
-            last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
-            errors.append(f"{name}: {last}")
-    return errors
+    proc = subprocess.run([sys.executable, "-c", _PARSE_ONLY, ROOT], input=json.dumps([cmd[2:] for _, _, cmd in runs]),
+                          cwd=ROOT, capture_output=True, text=True)
+    answers = [json.loads(line) for line in proc.stdout.splitlines()]
+    if proc.returncode != 0 or len(answers) != len(runs):
+        return [f"the flag check itself failed: {(proc.stderr.strip().splitlines() or ['(no message)'])[-1]}"]
+    return [f"{name}: {error}" for (name, _, _), error in zip(runs, answers) if error]
 
 
 def main():

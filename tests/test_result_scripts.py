@@ -270,3 +270,12 @@ def test_run_evals_check_parses_every_runs_flags_without_running_them(tmp_path):
     assert [line.split(":")[0] for line in lines] == ["typo", "type"]
     assert "camera_castr" in lines[0] and "many" in lines[1]
     assert not os.listdir(out)
+
+
+def test_the_device_queue_parses():
+    """bench/device_queue.sh's runs are what the next device calls spend their minutes on:
+    every run's flags parse against today's configs."""
+    env = dict(os.environ, PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+    proc = subprocess.run(["bash", os.path.join(ROOT, "bench", "device_queue.sh"), "check"], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert proc.returncode == 0 and "runs' flags parse" in proc.stdout, proc.stdout + proc.stderr
