@@ -24,7 +24,7 @@ export PYTHONPATH=/tmp/site:$PWD
 
 paper="--config=configs/eval_paper.py"
 fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.camera_caster=culled"
-candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\")'"
+candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
 # 1: training wall time (issue targets: <= 20 s with compilation) and Table 3 on MJX-JAX at
 #    the evaluation's earlier defaults, the "before" of the wall-time table.

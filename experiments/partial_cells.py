@@ -20,6 +20,7 @@ fully covered cell could read, height x (20 - gap) / 20.
     python experiments/partial_cells.py                  # 6 neighbours x 3 gaps x 5 offsets
     python experiments/partial_cells.py --gaps 3 6 10 14 --offsets -40 -20 0 20 40 --out result.json
     python experiments/partial_cells.py --target green_box        # another box (90 x 60 x 40 mm)
+    python experiments/partial_cells.py --methods idt_plus idt_plus_peak pca   # other policies
 
 One compilation (the neighbour is data), then one call per case; CPU-sized.
 """
@@ -58,9 +59,9 @@ def half_extent_y_m(name: str) -> float:
     return float(max(reach))
 
 
-def make_case_fn(env):
+def make_case_fn(env, methods=METHODS):
     context = policies_lib.PolicyContext(env.planner_config(), int(env.config.num_objects))
-    policies = {m: policies_lib.make(m, context) for m in METHODS}
+    policies = {m: policies_lib.make(m, context) for m in methods}
 
     @jax.jit
     def case(slot_object, poses):
@@ -84,17 +85,21 @@ def main():
     ap.add_argument("--gaps", nargs="+", type=float, default=[3.0, 6.0, 10.0], help="mm from the target's long side")
     ap.add_argument("--offsets", nargs="+", type=float, default=[-40.0, -20.0, 0.0, 20.0, 40.0],
                     help="mm of the neighbour's centre along the target's long side")
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), help="registered policies; the first one's angles are listed")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     unknown = [n for n in [args.target, *args.neighbours] if n not in objects.OBJECTS]
     if unknown:
         ap.error(f"unknown objects {unknown}")
+    methods = tuple(args.methods)
+    if set(methods) - set(policies_lib.names()):
+        ap.error(f"unknown methods {sorted(set(methods) - set(policies_lib.names()))}; known: {policies_lib.names()}")
     if min(args.gaps) <= 0:
         ap.error("gaps must be > 0 mm (the objects may not touch)")
 
     names = [args.target] + [n for n in args.neighbours if n != args.target]
     env = envs.make("ur5_clutter", object_set=names, num_objects=2)
-    case = make_case_fn(env)
+    case = make_case_fn(env, methods)
     target_half_y = half_extent_y_m(args.target)
     rows = []
 
@@ -106,13 +111,13 @@ def main():
     # method's own choice, the reference the rows below move from.
     alone = plan(args.neighbours[0], 0.0, 0.25)
     alone = {m: dict(angle_deg=round(float(np.degrees(alone[m]["angle"])), 1), width_mm=round(float(alone[m]["width"]) * 1000, 1),
-                     pads_free=bool(alone[m]["pads_free"])) for m in METHODS}
+                     pads_free=bool(alone[m]["pads_free"])) for m in methods}
     for name in args.neighbours:
         for gap in args.gaps:
             for offset in args.offsets:
                 out = plan(name, offset / 1000, target_half_y + gap / 1000 + half_extent_y_m(name))
                 row = dict(neighbour=name, height_mm=round(objects.OBJECTS[name].height_m * 1000, 1), gap_mm=gap, offset_mm=offset)
-                for m in METHODS:
+                for m in methods:
                     o = out[m]
                     row[m] = dict(valid=bool(o["valid"]), angle_deg=round(float(np.degrees(o["angle"])), 1),
                                   width_mm=round(float(o["width"]) * 1000, 1), pads_free=bool(o["pads_free"]),
@@ -127,15 +132,15 @@ def main():
                                             for m, a in alone.items()))
     print(f"\nPads on the neighbour, of {n_off} offsets along the target's side (ground-truth pad check); "
           f"step: the most a cell {RING_WIDTH_MM:.0f} mm wide can read, height x (20 - gap) / 20")
-    print(f"| neighbour | height mm | gap mm | step mm | " + " | ".join(METHODS) + f" | idt angles (deg) at offsets {args.offsets} mm |")
-    print("|---|---:|---:|---:|" + "---:|" * len(METHODS) + "---|")
+    print(f"| neighbour | height mm | gap mm | step mm | " + " | ".join(methods) + f" | {methods[0]} angles (deg) at offsets {args.offsets} mm |")
+    print("|---|---:|---:|---:|" + "---:|" * len(methods) + "---|")
     for name in args.neighbours:
         for gap in args.gaps:
             sel = [r for r in rows if r["neighbour"] == name and r["gap_mm"] == gap]
             h = sel[0]["height_mm"]
             step = h * max(RING_WIDTH_MM - gap, 0.0) / RING_WIDTH_MM
-            hits = [sum(r[m]["on_neighbour"] for r in sel) for m in METHODS]
-            angles = ", ".join(f"{r['idt']['angle_deg']:.0f}" for r in sel)
+            hits = [sum(r[m]["on_neighbour"] for r in sel) for m in methods]
+            angles = ", ".join(f"{r[methods[0]]['angle_deg']:.0f}" for r in sel)
             print(f"| {name} | {h:.0f} | {gap:g} | {step:.0f} | " + " | ".join(str(x) for x in hits) + f" | {angles} |")
 
 

@@ -64,9 +64,10 @@ from idt_jax.proposals import BRANCH_BASELINE, BRANCH_DIVIDED, BRANCH_WHOLE, PRO
 from idt_jax import proposals as proposals_lib
 from idt_jax.proposals import finger_tip_depth, grasp_quality, member_top_depth  # noqa: F401 (API)
 
-METHODS = ("idt", "maf", "pca", "idt_plus", "idt_aimed")
-"""The paper's three methods, then ``idt_plus`` (beyond the paper: tip-referenced tiles) and
-``idt_aimed`` (beyond the paper: angle classes aimed at their ring cells in metres)."""
+METHODS = ("idt", "maf", "pca", "idt_plus", "idt_aimed", "idt_plus_peak")
+"""The paper's three methods, then beyond the paper: ``idt_plus`` (tip-referenced tiles),
+``idt_aimed`` (angle classes aimed at their ring cells in metres) and ``idt_plus_peak``
+(idt_plus with ring cells read at their highest point)."""
 PAPER_METHODS = METHODS[:3]
 REASONS = (
     "ok",
@@ -254,11 +255,11 @@ def _shipped(name: str) -> gpem.GPEM:
 def default_params(method: str):
     """The shipped GPEM a method uses (None for pca)."""
     _check_method(method)
-    shipped = {"idt": "iaf17", "maf": "maf9", "idt_plus": "iaf17_tip", "idt_aimed": "iaf17"}
+    shipped = {"idt": "iaf17", "maf": "maf9", "idt_plus": "iaf17_tip", "idt_aimed": "iaf17", "idt_plus_peak": "iaf17_tip"}
     return _shipped(shipped[method]) if method in shipped else None
 
 
-METHOD_LAYOUT = {"idt": "iaf17", "maf": "maf9", "idt_plus": "iaf17", "idt_aimed": "iaf17"}
+METHOD_LAYOUT = {"idt": "iaf17", "maf": "maf9", "idt_plus": "iaf17", "idt_aimed": "iaf17", "idt_plus_peak": "iaf17"}
 
 
 def _check_method(method, params=None):

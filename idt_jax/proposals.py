@@ -12,6 +12,8 @@ to the middle of the chord, sets the depth and decides validity.
   would hit them.
 * :func:`propose_idt_aimed` (beyond the paper): :func:`propose_idt` with each angle class
   aimed, in metres, at the ring cell it stands for (:func:`aim_at_ring_cells`).
+* :func:`propose_idt_plus_peak` (beyond the paper): :func:`propose_idt_plus` with each ring
+  cell read at its highest point, so a neighbour filling part of a cell reads its height.
 
 Every proposal sees the object through a :class:`Window` of samples and returns one
 :class:`Proposal`. Pure and jit-able.
@@ -233,7 +235,16 @@ def propose_idt_plus(win: Window, model, config) -> Proposal:
     return _propose_iaf17(win, model, config, tip_referenced=True)
 
 
-def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool = False) -> Proposal:
+def propose_idt_plus_peak(win: Window, model, config) -> Proposal:
+    """:func:`propose_idt_plus` with each ring cell read at its highest point instead of its
+    mean (:func:`idt_jax.tiles.area_peaks`): a neighbour that fills part of a cell reads its
+    full height, as the generator's obstacle cells do (each cell one height), so a pad's
+    footprint over a cell is judged by what stands tallest in it. The same GPEM; GQ and the
+    choice of area stay on the means."""
+    return _propose_iaf17(win, model, config, tip_referenced=True, peak=True)
+
+
+def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool = False, peak: bool = False) -> Proposal:
     layout = tiles_lib.IAF17
     geo, pixel = win.geometry, win.pixel
     xmin, xmax, ymin, ymax = geo.box
@@ -259,11 +270,16 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool
     pick = jnp.where(divided, best + 1, 0)
     member = jnp.where(divided, c_of_pixel == best, win.mask)
     tile = tiles_lib.tile_from_means(mean[pick], count[pick], layout)
+    area_depth = tile.area_depth
+    if peak:  # ring cells at their highest point; the object area keeps its mean
+        top, n_top = tiles_lib.area_peaks(geo.x, geo.y, win.depth, centers_xy[pick], halves[pick], win.margin_px, layout)
+        is_ring = jnp.zeros(layout.n_areas, bool).at[jnp.asarray(layout.ring_area)].set(True)
+        area_depth = jnp.where(is_ring & (n_top > 0), top, area_depth)
     if tip_referenced:
         tip = finger_tip_depth(member_top_depth(win, member), win.background, config)
-        values, _, _ = tiles_lib.normalise_to_level(tile.area_depth, tile.valid, tip, layout)
+        values, _, _ = tiles_lib.normalise_to_level(area_depth, tile.valid, tip, layout)
         image = tiles_lib.render_tile(values, layout)
-        ring_free = tile.area_depth[jnp.asarray(layout.ring_area)] > tip  # the pads pass above
+        ring_free = area_depth[jnp.asarray(layout.ring_area)] > tip  # the pads pass above
     else:
         image = tile.image
         ring_free = _ring_free_of_tile(tile, layout, config.obstacle_threshold_m)
@@ -284,7 +300,7 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool
 
 
 PROPOSALS = {"idt": propose_idt, "maf": propose_maf, "pca": propose_pca, "idt_plus": propose_idt_plus,
-             "idt_aimed": propose_idt_aimed}
+             "idt_aimed": propose_idt_aimed, "idt_plus_peak": propose_idt_plus_peak}
 
 
 def grasp_quality(d_env, d_obj, band, n_bands, edge_discount):

@@ -300,6 +300,37 @@ def area_means(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -
     return mean, count
 
 
+def area_peaks(x, y, depth, center, half_extent, margin, layout: TileLayout) -> tuple[jax.Array, jax.Array]:
+    """The shallowest valid reading (the highest point) of every area, and its sample count.
+
+    Where :func:`area_means` averages, a neighbour that fills a third of a ring cell reads a
+    third of its height; its highest point reads all of it.
+
+    Args:
+      x, y: (...) object-frame coordinates of the samples (the frame of ``center``), pixels.
+      depth: (...) metres, same shape; holes (0 / NaN / inf) are never taken.
+      center: (2,) the area's centre; half_extent: (2,) its half width and half length.
+      margin: context margin, pixels (scalar).
+      layout: the tile layout.
+
+    Returns:
+      ``(peak, count)``: (A,) float32 least depth (0 where count is 0) and (A,) int32 count.
+      Cells are half-open ``[e_i, e_{i+1})``, as in :func:`area_index_map`.
+    """
+    depth = jnp.asarray(depth, jnp.float32)
+    margin = jnp.asarray(margin, jnp.float32)
+    g, n = layout.grid, layout.n_areas
+    row = _cell_index(y - center[1], layout.edges(half_extent[1], margin))
+    col = _cell_index(x - center[0], layout.edges(half_extent[0], margin))
+    inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
+    ok = (inside & valid_depth(depth)).reshape(-1)
+    idx = jnp.asarray(layout.cell_area, jnp.int32)[jnp.clip(row, 0, g - 1), jnp.clip(col, 0, g - 1)].reshape(-1)
+    idx = jnp.where(ok, idx, n)
+    peak = jax.ops.segment_min(jnp.where(ok, depth.reshape(-1), jnp.inf), idx, num_segments=n + 1)[:n]
+    count = jax.ops.segment_sum(ok.astype(jnp.int32), idx, num_segments=n + 1)[:n]
+    return jnp.where(count > 0, peak, 0.0), count
+
+
 def normalise_areas(area_depth: jax.Array, valid: jax.Array, layout: TileLayout):
     """Fills empty areas and normalises area depths (module doc). Shared by generator and planner.
 

@@ -743,3 +743,28 @@ def test_idt_aimed_plans_idt_grasps_aimed_at_their_cells():
     policy = policies.make("idt_aimed", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
     g = jax.jit(policy)(jnp.asarray(depth), jnp.asarray(seg), jax.random.PRNGKey(0))
     assert bool(g.valid)
+
+
+@pytest.mark.slow
+def test_idt_plus_peak_plans_the_synthetic_scene_and_reads_ring_cells_at_their_peaks():
+    """idt_plus_peak is a registered policy that plans every object idt_plus plans, each grasp
+    on its own object; with every ring cell uniform (one height per cell, as the generator
+    draws them) its grasps are idt_plus's, since a cell's peak is then its mean."""
+    from idt_jax import policies
+    from idt_jax.synthetic import draw_scene
+
+    depth, seg = draw_scene(np.random.default_rng(0))
+    assert "idt_plus_peak" in policies.names()
+    base = planner.plan_scene(depth, seg, method="idt_plus", max_objects=5)
+    peak = planner.plan_scene(depth, seg, method="idt_plus_peak", max_objects=5)
+    np.testing.assert_array_equal(np.asarray(peak.valid), np.asarray(base.valid))
+    assert int(np.sum(np.asarray(peak.valid))) >= 3
+    for i in np.flatnonzero(np.asarray(peak.valid)):
+        assert int(seg[int(round(float(peak.v[i]))), int(round(float(peak.u[i])))]) == i + 1
+    # One box alone on the table: its ring cells hold table pixels only, peak = mean.
+    lone = np.full((480, 640), 0.65, np.float32)
+    lone_seg = np.zeros((480, 640), np.int32)
+    lone[200:280, 280:400], lone_seg[200:280, 280:400] = 0.60, 1
+    a = planner.plan_scene(lone, lone_seg, method="idt_plus", max_objects=1)
+    b = planner.plan_scene(lone, lone_seg, method="idt_plus_peak", max_objects=1)
+    np.testing.assert_allclose([float(b.angle[0]), float(b.u[0]), float(b.v[0])], [float(a.angle[0]), float(a.u[0]), float(a.v[0])])

@@ -83,6 +83,71 @@ def test_area_means_match_pixel_loop_reference(layout):
 
 
 
+def reference_area_peaks(x, y, depth, center, half_extent, margin, layout):
+    """Loops over samples at object-frame (x, y); float64; returns (least depth per area, 0
+    where none; counts; min distance of a sample to an edge)."""
+    g, n = layout.grid, layout.inner_splits
+
+    def edges(he):
+        return [-he - margin] + [-he + 2 * he * j / n for j in range(n + 1)] + [he + margin]
+
+    ex, ey = edges(half_extent[0]), edges(half_extent[1])
+    peaks = np.full(layout.n_areas, np.inf)
+    counts = np.zeros(layout.n_areas, int)
+    closest = math.inf
+    for xi, yi, d in zip(x.ravel() - center[0], y.ravel() - center[1], depth.ravel()):
+        closest = min(closest, min(abs(xi - e) for e in ex), min(abs(yi - e) for e in ey))
+        col = next((i for i in range(g) if ex[i] <= xi < ex[i + 1]), None)
+        row = next((i for i in range(g) if ey[i] <= yi < ey[i + 1]), None)
+        if col is None or row is None or not (math.isfinite(d) and d > 0):
+            continue
+        a = layout.cell_area[row, col]
+        peaks[a] = min(peaks[a], d)
+        counts[a] += 1
+    return np.where(counts > 0, peaks, 0.0), counts, closest
+
+
+@pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
+def test_area_peaks_match_sample_loop_reference(layout):
+    """tiles.area_peaks: the least valid depth of every area and its sample count, on random
+    depth with holes, against a plain loop; the counts are area_means' on the same area."""
+    rng = np.random.default_rng(3)
+    done = 0
+    while done < 6:
+        depth, center, half, rot, margin = random_case(rng)
+        v, u = np.meshgrid(np.arange(depth.shape[0]), np.arange(depth.shape[1]), indexing="ij")
+        x, y = (np.asarray(a, np.float64) for a in tiles.to_object_frame(u, v, (0.0, 0.0), rot))
+        ref_peak, ref_count, closest = reference_area_peaks(x, y, depth.astype(np.float64), center, half, margin, layout)
+        if closest < 1e-3:
+            continue
+        peak, count = tiles.area_peaks(jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32), depth,
+                                       jnp.asarray(center, jnp.float32), jnp.asarray(half, jnp.float32), margin, layout)
+        np.testing.assert_array_equal(np.asarray(count), ref_count)
+        np.testing.assert_allclose(np.asarray(peak), ref_peak, rtol=0, atol=1e-7)
+        done += 1
+
+
+def test_a_partly_filled_cell_reads_its_neighbours_height_at_its_peak():
+    """A neighbour 10 cm above the table filling a third of one ring cell: the mean reads a
+    third of its height, the peak all of it; the other cells read the table either way."""
+    layout = IAF17
+    half, margin = np.array([10.0, 10.0]), 9.0
+    v, u = np.meshgrid(np.arange(60, dtype=np.float32) - 30, np.arange(60, dtype=np.float32) - 30, indexing="ij")
+    depth = np.full((60, 60), 0.65, np.float32)
+    depth[(np.abs(u) < 10) & (np.abs(v) < 10)] = 0.60  # the object itself, 5 cm tall, inside its box
+    cell = (u >= 10 + 6) & (u < 10 + 9) & (np.abs(v) < 10 / 3)  # the outer third of ring cell 0 (right of centre)
+    depth[cell] = 0.55
+    peak, count = tiles.area_peaks(jnp.asarray(u), jnp.asarray(v), depth, jnp.zeros(2), jnp.asarray(half), margin, layout)
+    mean, _ = tiles.area_means(depth, ObjectArea(jnp.asarray([30.0, 30.0]), jnp.asarray(half, jnp.float32), jnp.float32(0.0)),
+                               margin, layout)
+    cell0 = layout.ring_area[0]
+    assert float(peak[cell0]) == pytest.approx(0.55) and float(mean[cell0]) == pytest.approx((2 * 0.65 + 0.55) / 3)
+    others = [a for a in layout.ring_area if a != cell0]
+    np.testing.assert_allclose(np.asarray(peak)[others], 0.65)
+    np.testing.assert_allclose(np.asarray(mean)[others], 0.65, rtol=1e-6)
+    assert float(peak[layout.object_area]) == pytest.approx(0.60) and np.all(np.asarray(count) > 0)
+
+
 @pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
 @pytest.mark.parametrize(
     "rotation, top_left, stride",
