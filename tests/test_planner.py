@@ -725,21 +725,29 @@ def test_aimed_classes_point_at_their_ring_cells(half_w, half_l, m):
     assert np.all(np.diff(mapped) > 0)  # monotone: no two classes swap sides
 
 
-@pytest.mark.slow
-def test_idt_aimed_plans_idt_grasps_aimed_at_their_cells():
-    """On the synthetic scene idt_aimed plans every object idt plans, each grasp on its own
-    object, and is a registered policy."""
+def _plans_every_object_its_reference_plans(variant, reference):
+    """On the synthetic scene ``variant`` is a registered policy, plans every object
+    ``reference`` plans (at least 3) and puts each grasp on its own object."""
     from idt_jax import policies
     from idt_jax.synthetic import draw_scene
 
     depth, seg = draw_scene(np.random.default_rng(0))
-    assert "idt_aimed" in policies.names()
-    base = planner.plan_scene(depth, seg, method="idt", max_objects=5)
-    aimed = planner.plan_scene(depth, seg, method="idt_aimed", max_objects=5)
-    np.testing.assert_array_equal(np.asarray(aimed.valid), np.asarray(base.valid))
-    assert int(np.sum(np.asarray(aimed.valid))) >= 3
-    for i in np.flatnonzero(np.asarray(base.valid)):
-        assert int(seg[int(round(float(aimed.v[i]))), int(round(float(aimed.u[i])))]) == i + 1
+    assert variant in policies.names()
+    base = planner.plan_scene(depth, seg, method=reference, max_objects=5)
+    got = planner.plan_scene(depth, seg, method=variant, max_objects=5)
+    np.testing.assert_array_equal(np.asarray(got.valid), np.asarray(base.valid))
+    assert int(np.sum(np.asarray(got.valid))) >= 3
+    for i in np.flatnonzero(np.asarray(got.valid)):
+        assert int(seg[int(round(float(got.v[i]))), int(round(float(got.u[i])))]) == i + 1
+    return depth, seg
+
+
+@pytest.mark.slow
+def test_idt_aimed_plans_idt_grasps_aimed_at_their_cells():
+    """idt_aimed plans what idt plans on the synthetic scene, and runs as a jitted policy."""
+    from idt_jax import policies
+
+    depth, seg = _plans_every_object_its_reference_plans("idt_aimed", "idt")
     policy = policies.make("idt_aimed", policies.PolicyContext(planner.PlannerConfig(), max_objects=5))
     g = jax.jit(policy)(jnp.asarray(depth), jnp.asarray(seg), jax.random.PRNGKey(0))
     assert bool(g.valid)
@@ -747,22 +755,11 @@ def test_idt_aimed_plans_idt_grasps_aimed_at_their_cells():
 
 @pytest.mark.slow
 def test_idt_plus_peak_plans_the_synthetic_scene_and_reads_ring_cells_at_their_peaks():
-    """idt_plus_peak is a registered policy that plans every object idt_plus plans, each grasp
-    on its own object; with every ring cell uniform (one height per cell, as the generator
-    draws them) its grasps are idt_plus's, since a cell's peak is then its mean."""
-    from idt_jax import policies
-    from idt_jax.synthetic import draw_scene
-
-    depth, seg = draw_scene(np.random.default_rng(0))
-    assert "idt_plus_peak" in policies.names()
-    base = planner.plan_scene(depth, seg, method="idt_plus", max_objects=5)
-    peak = planner.plan_scene(depth, seg, method="idt_plus_peak", max_objects=5)
-    np.testing.assert_array_equal(np.asarray(peak.valid), np.asarray(base.valid))
-    assert int(np.sum(np.asarray(peak.valid))) >= 3
-    for i in np.flatnonzero(np.asarray(peak.valid)):
-        assert int(seg[int(round(float(peak.v[i]))), int(round(float(peak.u[i])))]) == i + 1
-    # One box alone on the table: its ring cells hold table pixels only, peak = mean.
-    lone = np.full((480, 640), 0.65, np.float32)
+    """idt_plus_peak plans what idt_plus plans on the synthetic scene; with every ring cell
+    uniform (one height per cell, as the generator draws them) its grasp is idt_plus's,
+    since a cell's peak is then its mean."""
+    _plans_every_object_its_reference_plans("idt_plus_peak", "idt_plus")
+    lone = np.full((480, 640), 0.65, np.float32)  # one box alone on the table
     lone_seg = np.zeros((480, 640), np.int32)
     lone[200:280, 280:400], lone_seg[200:280, 280:400] = 0.60, 1
     a = planner.plan_scene(lone, lone_seg, method="idt_plus", max_objects=1)
