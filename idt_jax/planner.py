@@ -165,6 +165,9 @@ class PlannerConfig:
         alternatives), and kept when none does. Samples outside the planner's window are
         not seen.
       palm_length_m, palm_width_m: the palm's footprint (Robotiq 2F-85-like: 110 x 60 mm).
+      peak_clearance_m: ``idt_plus_peak`` reads a ring cell's highest point over the samples
+        at least this far outside the area's box, metres: the target's own rim (a mask a
+        pixel or two short of the object) and the mixed depths at its edge stay out.
     """
 
     intrinsics: Intrinsics = Intrinsics()
@@ -192,6 +195,7 @@ class PlannerConfig:
     palm_check: bool = False
     palm_length_m: float = 0.11
     palm_width_m: float = 0.06
+    peak_clearance_m: float = 0.004
 
     def __post_init__(self):
         _check_intrinsics(self.intrinsics)
@@ -210,6 +214,8 @@ class PlannerConfig:
             raise ValueError("PlannerConfig.max_subareas and pieces_per_band must be >= 1")
         if not 0 < self.background_quantile <= 1:
             raise ValueError("PlannerConfig.background_quantile must be in (0, 1]")
+        if not 0 <= self.peak_clearance_m < self.margin_m:
+            raise ValueError(f"PlannerConfig.peak_clearance_m must be in [0, margin_m), got {self.peak_clearance_m!r}")
 
     def for_camera(self, intrinsics: Intrinsics) -> "PlannerConfig":
         """This config for another camera: pixel quantities scale with fx / 615 (the paper's

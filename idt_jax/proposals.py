@@ -239,8 +239,10 @@ def propose_idt_plus_peak(win: Window, model, config) -> Proposal:
     """:func:`propose_idt_plus` with each ring cell read at its highest point instead of its
     mean (:func:`idt_jax.tiles.area_peaks`): a neighbour that fills part of a cell reads its
     full height, as the generator's obstacle cells do (each cell one height), so a pad's
-    footprint over a cell is judged by what stands tallest in it. The same GPEM; GQ and the
-    choice of area stay on the means."""
+    footprint over a cell is judged by what stands tallest in it. The samples within
+    ``peak_clearance_m`` of the area's box are left out (the target's own rim when its mask
+    falls short, mixed edge depths); a cell with none left keeps its mean. The same GPEM;
+    GQ and the choice of area stay on the means."""
     return _propose_iaf17(win, model, config, tip_referenced=True, peak=True)
 
 
@@ -272,7 +274,9 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool
     tile = tiles_lib.tile_from_means(mean[pick], count[pick], layout)
     area_depth = tile.area_depth
     if peak:  # ring cells at their highest point; the object area keeps its mean
-        top, n_top = tiles_lib.area_peaks(geo.x, geo.y, win.depth, centers_xy[pick], halves[pick], win.margin_px, layout)
+        clearance = config.peak_clearance_m * win.margin_px / config.margin_m  # pixels at the object's depth
+        top, n_top = tiles_lib.area_peaks(geo.x, geo.y, win.depth, centers_xy[pick], halves[pick], win.margin_px, layout,
+                                          clearance)
         is_ring = jnp.zeros(layout.n_areas, bool).at[jnp.asarray(layout.ring_area)].set(True)
         area_depth = jnp.where(is_ring & (n_top > 0), top, area_depth)
     if tip_referenced:

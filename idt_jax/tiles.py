@@ -300,7 +300,7 @@ def area_means(depth: jax.Array, area: ObjectArea, margin, layout: TileLayout) -
     return mean, count
 
 
-def area_peaks(x, y, depth, center, half_extent, margin, layout: TileLayout) -> tuple[jax.Array, jax.Array]:
+def area_peaks(x, y, depth, center, half_extent, margin, layout: TileLayout, clearance=0.0) -> tuple[jax.Array, jax.Array]:
     """The shallowest valid reading (the highest point) of every area, and its sample count.
 
     Where :func:`area_means` averages, a neighbour that fills a third of a ring cell reads a
@@ -312,6 +312,8 @@ def area_peaks(x, y, depth, center, half_extent, margin, layout: TileLayout) -> 
       center: (2,) the area's centre; half_extent: (2,) its half width and half length.
       margin: context margin, pixels (scalar).
       layout: the tile layout.
+      clearance: samples inside the area's box grown by this many pixels are left out
+        (the ring's inner band; with a clearance the object area has no sample).
 
     Returns:
       ``(peak, count)``: (A,) float32 least depth (0 where count is 0) and (A,) int32 count.
@@ -320,10 +322,12 @@ def area_peaks(x, y, depth, center, half_extent, margin, layout: TileLayout) -> 
     depth = jnp.asarray(depth, jnp.float32)
     margin = jnp.asarray(margin, jnp.float32)
     g, n = layout.grid, layout.n_areas
-    row = _cell_index(y - center[1], layout.edges(half_extent[1], margin))
-    col = _cell_index(x - center[0], layout.edges(half_extent[0], margin))
+    dx, dy = x - center[0], y - center[1]
+    row = _cell_index(dy, layout.edges(half_extent[1], margin))
+    col = _cell_index(dx, layout.edges(half_extent[0], margin))
     inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
-    ok = (inside & valid_depth(depth)).reshape(-1)
+    near = (jnp.abs(dx) < half_extent[0] + clearance) & (jnp.abs(dy) < half_extent[1] + clearance)
+    ok = (inside & valid_depth(depth) & ~(near & (clearance > 0))).reshape(-1)
     idx = jnp.asarray(layout.cell_area, jnp.int32)[jnp.clip(row, 0, g - 1), jnp.clip(col, 0, g - 1)].reshape(-1)
     idx = jnp.where(ok, idx, n)
     peak = jax.ops.segment_min(jnp.where(ok, depth.reshape(-1), jnp.inf), idx, num_segments=n + 1)[:n]

@@ -83,9 +83,10 @@ def test_area_means_match_pixel_loop_reference(layout):
 
 
 
-def reference_area_peaks(x, y, depth, center, half_extent, margin, layout):
+def reference_area_peaks(x, y, depth, center, half_extent, margin, layout, clearance=0.0):
     """Loops over samples at object-frame (x, y); float64; returns (least depth per area, 0
-    where none; counts; min distance of a sample to an edge)."""
+    where none; counts; min distance of a sample to an edge). With a clearance, samples
+    inside the box grown by it are skipped."""
     g, n = layout.grid, layout.inner_splits
 
     def edges(he):
@@ -96,7 +97,12 @@ def reference_area_peaks(x, y, depth, center, half_extent, margin, layout):
     counts = np.zeros(layout.n_areas, int)
     closest = math.inf
     for xi, yi, d in zip(x.ravel() - center[0], y.ravel() - center[1], depth.ravel()):
+        grown = (half_extent[0] + clearance, half_extent[1] + clearance)
         closest = min(closest, min(abs(xi - e) for e in ex), min(abs(yi - e) for e in ey))
+        if clearance > 0:
+            closest = min(closest, abs(abs(xi) - grown[0]), abs(abs(yi) - grown[1]))
+            if abs(xi) < grown[0] and abs(yi) < grown[1]:
+                continue
         col = next((i for i in range(g) if ex[i] <= xi < ex[i + 1]), None)
         row = next((i for i in range(g) if ey[i] <= yi < ey[i + 1]), None)
         if col is None or row is None or not (math.isfinite(d) and d > 0):
@@ -113,15 +119,18 @@ def test_area_peaks_match_sample_loop_reference(layout):
     depth with holes, against a plain loop; the counts are area_means' on the same area."""
     rng = np.random.default_rng(3)
     done = 0
-    while done < 6:
+    while done < 8:
         depth, center, half, rot, margin = random_case(rng)
+        clearance = 0.0 if done % 2 == 0 else float(rng.uniform(0.5, 2.5))
         v, u = np.meshgrid(np.arange(depth.shape[0]), np.arange(depth.shape[1]), indexing="ij")
         x, y = (np.asarray(a, np.float64) for a in tiles.to_object_frame(u, v, (0.0, 0.0), rot))
-        ref_peak, ref_count, closest = reference_area_peaks(x, y, depth.astype(np.float64), center, half, margin, layout)
+        ref_peak, ref_count, closest = reference_area_peaks(x, y, depth.astype(np.float64), center, half, margin, layout,
+                                                            clearance)
         if closest < 1e-3:
             continue
         peak, count = tiles.area_peaks(jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32), depth,
-                                       jnp.asarray(center, jnp.float32), jnp.asarray(half, jnp.float32), margin, layout)
+                                       jnp.asarray(center, jnp.float32), jnp.asarray(half, jnp.float32), margin, layout,
+                                       clearance)
         np.testing.assert_array_equal(np.asarray(count), ref_count)
         np.testing.assert_allclose(np.asarray(peak), ref_peak, rtol=0, atol=1e-7)
         done += 1
@@ -146,6 +155,16 @@ def test_a_partly_filled_cell_reads_its_neighbours_height_at_its_peak():
     np.testing.assert_allclose(np.asarray(peak)[others], 0.65)
     np.testing.assert_allclose(np.asarray(mean)[others], 0.65, rtol=1e-6)
     assert float(peak[layout.object_area]) == pytest.approx(0.60) and np.all(np.asarray(count) > 0)
+    # The target's own rim a pixel outside its box (a mask short of the object): its height
+    # fills the peaks of every cell beside the box, unless the inner band is left out.
+    rim = depth.copy()
+    rim[((np.abs(u) == 10) & (np.abs(v) <= 10)) | ((np.abs(v) == 10) & (np.abs(u) <= 10))] = 0.60
+    args = (jnp.asarray(u), jnp.asarray(v), rim, jnp.zeros(2), jnp.asarray(half), margin, layout)
+    uncleared = np.asarray(tiles.area_peaks(*args)[0])[layout.ring_area]
+    assert np.sum(np.isclose(uncleared, 0.60)) >= 3  # the cells along the box's +u and +v sides
+    cleared, _ = tiles.area_peaks(*args, clearance=1.5)
+    assert float(cleared[cell0]) == pytest.approx(0.55)
+    np.testing.assert_allclose(np.asarray(cleared)[others], 0.65)
 
 
 @pytest.mark.parametrize("layout", [IAF17, MAF9], ids=lambda l: l.name)
