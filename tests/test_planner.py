@@ -471,6 +471,9 @@ def test_bad_arguments_raise_clear_errors():
         planner.plan_grasp(depth[None], np.zeros((1, H, W), bool))
     with pytest.raises(ValueError, match="edge_discount"):
         PlannerConfig(edge_discount=1.5)
+    for clearance in (-0.001, 0.02):
+        with pytest.raises(ValueError, match="peak_clearance_m"):
+            PlannerConfig(peak_clearance_m=clearance)
 
 
 def tall_cylinder_depth(center_uv, radius_m, top, table=TABLE, k=CFG.intrinsics):
