@@ -46,6 +46,9 @@ runs_2=(
 runs_3=(
   "select_seed101=eval.py:$paper --config.seed=101 $candidates --config.worlds_per_device=5000 --config.env.ray_chunks=40 --config.env.camera_caster=culled --config.figure_scenes=0"
 )
+heldout() {  # the held-out run of idt against the chosen variant $1
+  echo "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$1\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
+}
 # 4: sensing (four axes, one compilation), Table 3 through the D435 model, clutter removal.
 runs_4=(
   "sensing=eval.py:--config=configs/eval_sensing.py:noise,grow,merge,miss $fast --config.figure_scenes=0"
@@ -60,8 +63,7 @@ queue() {  # runs the given specs one at a time within the deadline
 
 case "$stage" in
   check)
-    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}"
-         "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"idt_plus\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0")
+    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "$(heldout idt_plus)")
     eval "python scripts/run_evals.py --out /tmp/device_queue_check --check $(printf '"%s" ' "${all[@]}")"
     ;;
   1)
@@ -82,7 +84,7 @@ case "$stage" in
     queue "${runs_3[@]}"
     winner=$(python scripts/select_variant.py /tmp/run_evals/select_seed101 | tee /dev/stderr | tail -n 1) || exit 1
     deadline=$((deadline - $(date +%s) + t0))
-    queue "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$winner\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
+    queue "$(heldout "$winner")"
     ;;
   4)
     queue "${runs_4[@]}"

@@ -143,8 +143,8 @@ def sensing_params(depth_model: DepthModel, segmentation_model=None) -> SensingP
     f = lambda x: jnp.asarray(x, jnp.float32)
     i = lambda x: jnp.asarray(x, jnp.int32)
     return SensingParams(
-        subpixel=f(depth_model.subpixel), shadow=jnp.asarray(bool(depth_model.shadow)), baseline_m=f(depth_model.baseline_m), edge_jump_m=f(depth_model.edge_jump_m),
-        edge_dropout=f(depth_model.edge_dropout), quantum_m=f(depth_model.quantum_m), grow_px=i(seg.grow_px),
+        subpixel=f(depth_model.subpixel), shadow=jnp.asarray(bool(depth_model.shadow)), baseline_m=f(depth_model.baseline_m),
+        edge_jump_m=f(depth_model.edge_jump_m), edge_dropout=f(depth_model.edge_dropout), quantum_m=f(depth_model.quantum_m), grow_px=i(seg.grow_px),
         merge_prob=f(seg.merge_prob), miss_prob=f(seg.miss_prob), miss_area_px=i(seg.miss_area_px),
     )
 

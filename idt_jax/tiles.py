@@ -249,11 +249,14 @@ def area_index_map(shape: tuple[int, int], area: ObjectArea, margin, layout: Til
 
     Cells are half-open intervals ``[e_i, e_{i+1})`` of the object-frame coordinates.
     """
-    row, col = _cell_rows_cols(shape, area, margin, layout)
+    return _area_of_cells(*_cell_rows_cols(shape, area, margin, layout), layout)
+
+
+def _area_of_cells(row, col, layout: TileLayout) -> jax.Array:
+    """Area index of grid cells (row, col); ``layout.n_areas`` outside the grid."""
     g = layout.grid
     inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
-    cell_area = jnp.asarray(layout.cell_area, jnp.int32)
-    idx = cell_area[jnp.clip(row, 0, g - 1), jnp.clip(col, 0, g - 1)]
+    idx = jnp.asarray(layout.cell_area, jnp.int32)[jnp.clip(row, 0, g - 1), jnp.clip(col, 0, g - 1)]
     return jnp.where(inside, idx, layout.n_areas).astype(jnp.int32)
 
 
@@ -321,14 +324,12 @@ def area_peaks(x, y, depth, center, half_extent, margin, layout: TileLayout, cle
     """
     depth = jnp.asarray(depth, jnp.float32)
     margin = jnp.asarray(margin, jnp.float32)
-    g, n = layout.grid, layout.n_areas
+    n = layout.n_areas
     dx, dy = x - center[0], y - center[1]
-    row = _cell_index(dy, layout.edges(half_extent[1], margin))
-    col = _cell_index(dx, layout.edges(half_extent[0], margin))
-    inside = (col >= 0) & (col < g) & (row >= 0) & (row < g)
+    idx = _area_of_cells(_cell_index(dy, layout.edges(half_extent[1], margin)),
+                         _cell_index(dx, layout.edges(half_extent[0], margin)), layout).reshape(-1)
     near = (jnp.abs(dx) < half_extent[0] + clearance) & (jnp.abs(dy) < half_extent[1] + clearance)
-    ok = (inside & valid_depth(depth) & ~(near & (clearance > 0))).reshape(-1)
-    idx = jnp.asarray(layout.cell_area, jnp.int32)[jnp.clip(row, 0, g - 1), jnp.clip(col, 0, g - 1)].reshape(-1)
+    ok = (idx < n) & (valid_depth(depth) & ~(near & (clearance > 0))).reshape(-1)
     idx = jnp.where(ok, idx, n)
     peak = jax.ops.segment_min(jnp.where(ok, depth.reshape(-1), jnp.inf), idx, num_segments=n + 1)[:n]
     count = jax.ops.segment_sum(ok.astype(jnp.int32), idx, num_segments=n + 1)[:n]

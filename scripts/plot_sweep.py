@@ -34,13 +34,13 @@ def points(paths, key):
         settings = summary.get("settings", [summary])
         # A run of several axes (configs/eval_sensing.py:noise,grow) plots one axis at a time:
         # its levels are the settings that set the key.
-        held = [s for s in settings if key in report._flat(s.get("setting", {}))]
+        flats = [(s, report._flat(s.get("setting", {}))) for s in settings]
+        held = [(s, flat[key]) for s, flat in flats if key in flat]
         if not held:
             raise SystemExit(f"{path}: no setting sets {key!r}")
         if len(held) < len(settings):
             print(f"{path}: {len(settings) - len(held)} of {len(settings)} settings do not set {key!r}: left out", file=sys.stderr)
-        for setting in held:
-            value = report._flat(setting.get("setting", {}))[key]
+        for setting, value in held:
             if key == "gap_m" and isinstance(value, str):  # a density preset's name
                 value = clutter.gap_range(value)
             x = sum(value) / len(value) if isinstance(value, (list, tuple)) else float(value)
