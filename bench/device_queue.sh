@@ -77,7 +77,13 @@ case "$stage" in
     cat /tmp/wparts/* .wp2/* | xz -dc | tar x -C /tmp/site || exit 1
     python -c "from envs import clutter; assert clutter.warp_available(), 'no MJX-Warp'; print('MJX-Warp available')" || exit 1
     rm -rf ~/.cache/idt_jax
+    t0=$(date +%s) && total=$deadline && deadline=$((total - 150))
     queue "${runs_2[@]}"
+    # The physics bench (issue targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo
+    # in the same run), with both casters, in what is left of the call.
+    timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
+      --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
+      | grep -v "it/s\]" | tail -12
     ;;
   3)
     t0=$(date +%s)
