@@ -27,12 +27,15 @@ fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.ca
 candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
 # 1: training wall time (issue targets: <= 20 s with compilation) and Table 3 on MJX-JAX at
-#    the evaluation's earlier defaults, the "before" of the wall-time table.
+#    the evaluation's earlier defaults, the "before" of the wall-time table; then, if time is
+#    left, MJX-JAX with all 6,000 worlds in one call and the culled caster (an "after" on
+#    JAX alone, should call 2 never start).
 runs_1=(
   "train_paper_draw50=train.py:--config=configs/paper.py --config.steps_per_draw=50"
   "train_paper=train.py:--config=configs/paper.py"
   "train_paper_draw50_warm=train.py:--config=configs/paper.py --config.steps_per_draw=50"
   "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
+  "eval_paper_jax_fast=eval.py:$paper $fast --config.env.physics_impl=jax"
 )
 # 2: Table 3 on MJX-Warp: the same config cold, then all 6,000 worlds in one call with the
 #    culled caster, cold and warm (JAX's persistent compilation cache).
