@@ -21,8 +21,15 @@ fully covered cell could read, height x (20 - gap) / 20.
     python experiments/partial_cells.py --gaps 3 6 10 14 --offsets -40 -20 0 20 40 --out result.json
     python experiments/partial_cells.py --target green_box        # another box (90 x 60 x 40 mm)
     python experiments/partial_cells.py --methods idt_plus idt_plus_peak pca   # other policies
+    python experiments/partial_cells.py --d435 --draws 5    # through the D435 depth model, 5 noise draws per case
 
-One compilation (the neighbour is data), then one call per case; CPU-sized.
+With ``--d435`` each case's depth goes through the env's RealSense D435 model at its
+defaults (envs/sensing.py: axial noise, the second imager's shadow, edge dropout, 1 mm
+units; the target's mask stays exact, as in ``configs/eval_paper_realsense.py``), once per
+draw; counts are then over offsets x draws, and the target alone is planned once per draw.
+
+One compilation (the neighbour and the noise key are data), then one call per case and
+draw; CPU-sized.
 """
 
 from __future__ import annotations
@@ -64,9 +71,11 @@ def make_case_fn(env, methods=METHODS):
     policies = {m: policies_lib.make(m, context) for m in methods}
 
     @jax.jit
-    def case(slot_object, poses):
+    def case(slot_object, poses, key):
         state = env.arrange(slot_object, poses)
         depth, seg = env.observe(state)
+        if env.depth_model.enabled:  # the sensor's depth; the mask stays exact
+            depth = env.perceive(depth, seg, key)[0]
         target_only = jnp.where(seg == 1, 1, 0).astype(seg.dtype)  # as the evaluation masks its target
         out = {}
         for m, policy in policies.items():
@@ -86,6 +95,8 @@ def main():
     ap.add_argument("--offsets", nargs="+", type=float, default=[-40.0, -20.0, 0.0, 20.0, 40.0],
                     help="mm of the neighbour's centre along the target's long side")
     ap.add_argument("--methods", nargs="+", default=list(METHODS), help="registered policies; the first one's angles are listed")
+    ap.add_argument("--d435", action="store_true", help="depth through the D435 model at its defaults (envs/sensing.py)")
+    ap.add_argument("--draws", type=int, default=1, help="noise draws per case (with --d435)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     unknown = [n for n in [args.target, *args.neighbours] if n not in objects.OBJECTS]
@@ -96,43 +107,51 @@ def main():
         ap.error(f"unknown methods {sorted(set(methods) - set(policies_lib.names()))}; known: {policies_lib.names()}")
     if min(args.gaps) <= 0:
         ap.error("gaps must be > 0 mm (the objects may not touch)")
+    if args.draws < 1 or (args.draws > 1 and not args.d435):
+        ap.error("--draws must be >= 1, and above 1 only with --d435 (exact depth is the same every draw)")
 
     names = [args.target] + [n for n in args.neighbours if n != args.target]
-    env = envs.make("ur5_clutter", object_set=names, num_objects=2)
+    env = envs.make("ur5_clutter", object_set=names, num_objects=2, depth_model={"enabled": args.d435})
     case = make_case_fn(env, methods)
     target_half_y = half_extent_y_m(args.target)
     rows = []
 
-    def plan(name, x, y):
+    def plan(name, x, y, draw):
         poses = np.array([[0.0, 0.0, 0.0], [x, y, 0.0]], np.float32)
-        return jax.device_get(case(np.array([0, names.index(name)], np.int32), poses))
+        return jax.device_get(case(np.array([0, names.index(name)], np.int32), poses, jax.random.PRNGKey(draw)))
 
     # The target alone (its neighbour 0.25 m away, outside every method's window): each
-    # method's own choice, the reference the rows below move from.
-    alone = plan(args.neighbours[0], 0.0, 0.25)
-    alone = {m: dict(angle_deg=round(float(np.degrees(alone[m]["angle"])), 1), width_mm=round(float(alone[m]["width"]) * 1000, 1),
-                     pads_free=bool(alone[m]["pads_free"])) for m in methods}
+    # method's own choice, the reference the rows below move from (the first draw's; with
+    # noise, how many draws kept both pads free).
+    alone_draws = [plan(args.neighbours[0], 0.0, 0.25, draw) for draw in range(args.draws)]
+    alone = {m: dict(angle_deg=round(float(np.degrees(alone_draws[0][m]["angle"])), 1),
+                     width_mm=round(float(alone_draws[0][m]["width"]) * 1000, 1),
+                     pads_free=bool(alone_draws[0][m]["pads_free"]),
+                     pads_free_draws=sum(bool(a[m]["pads_free"]) for a in alone_draws)) for m in methods}
     for name in args.neighbours:
         for gap in args.gaps:
             for offset in args.offsets:
-                out = plan(name, offset / 1000, target_half_y + gap / 1000 + half_extent_y_m(name))
-                row = dict(neighbour=name, height_mm=round(objects.OBJECTS[name].height_m * 1000, 1), gap_mm=gap, offset_mm=offset)
-                for m in methods:
-                    o = out[m]
-                    row[m] = dict(valid=bool(o["valid"]), angle_deg=round(float(np.degrees(o["angle"])), 1),
-                                  width_mm=round(float(o["width"]) * 1000, 1), pads_free=bool(o["pads_free"]),
-                                  on_neighbour=bool(o["pads_hit"] == names.index(name)))
-                rows.append(row)
+                for draw in range(args.draws):
+                    out = plan(name, offset / 1000, target_half_y + gap / 1000 + half_extent_y_m(name), draw)
+                    row = dict(neighbour=name, height_mm=round(objects.OBJECTS[name].height_m * 1000, 1), gap_mm=gap,
+                               offset_mm=offset, draw=draw)
+                    for m in methods:
+                        o = out[m]
+                        row[m] = dict(valid=bool(o["valid"]), angle_deg=round(float(np.degrees(o["angle"])), 1),
+                                      width_mm=round(float(o["width"]) * 1000, 1), pads_free=bool(o["pads_free"]),
+                                      on_neighbour=bool(o["pads_hit"] == names.index(name)))
+                    rows.append(row)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(dict(args=vars(args), alone=alone, rows=rows), f, indent=1)
 
-    n_off = len(args.offsets)
-    print(f"\nThe {args.target} alone: " + "; ".join(f"{m} {a['angle_deg']:g} deg, {a['width_mm']:g} mm, pads free {a['pads_free']}"
-                                            for m, a in alone.items()))
-    print(f"\nPads on the neighbour, of {n_off} offsets along the target's side (ground-truth pad check); "
-          f"step: the most a cell {RING_WIDTH_MM:.0f} mm wide can read, height x (20 - gap) / 20")
-    print(f"| neighbour | height mm | gap mm | step mm | " + " | ".join(methods) + f" | {methods[0]} angles (deg) at offsets {args.offsets} mm |")
+    n_cases = len(args.offsets) * args.draws
+    sensor = f"D435 depth model, {args.draws} draws" if args.d435 else "exact depth"
+    print(f"\n{sensor}. The {args.target} alone: " + "; ".join(
+        f"{m} {a['angle_deg']:g} deg, {a['width_mm']:g} mm, pads free in {a['pads_free_draws']} of {args.draws}" for m, a in alone.items()))
+    print(f"\nPads on the neighbour, of {n_cases} cases ({len(args.offsets)} offsets along the target's side x {args.draws} draws; "
+          f"ground-truth pad check); step: the most a cell {RING_WIDTH_MM:.0f} mm wide can read, height x (20 - gap) / 20")
+    print(f"| neighbour | height mm | gap mm | step mm | " + " | ".join(methods) + f" | {methods[0]} angles (deg) at offsets {args.offsets} mm{' (draw 0)' if args.draws > 1 else ''} |")
     print("|---|---:|---:|---:|" + "---:|" * len(methods) + "---|")
     for name in args.neighbours:
         for gap in args.gaps:
@@ -140,7 +159,7 @@ def main():
             h = sel[0]["height_mm"]
             step = h * max(RING_WIDTH_MM - gap, 0.0) / RING_WIDTH_MM
             hits = [sum(r[m]["on_neighbour"] for r in sel) for m in methods]
-            angles = ", ".join(f"{r[methods[0]]['angle_deg']:.0f}" for r in sel)
+            angles = ", ".join(f"{r[methods[0]]['angle_deg']:.0f}" for r in sel if r["draw"] == 0)
             print(f"| {name} | {h:.0f} | {gap:g} | {step:.0f} | " + " | ".join(str(x) for x in hits) + f" | {angles} |")
 
 
