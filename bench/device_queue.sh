@@ -7,7 +7,7 @@
 #   bash bench/device_queue.sh check      # here, before any call: every run's flags parse
 #   bash bench/device_queue.sh 1          # on the device; carry .whl and .wp1
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp2
-#   bash bench/device_queue.sh 3 | 4      # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 3 | 4 | 5  # more calls on the same machine; carry nothing
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
 # mujoco-mjx==4.2.0 glfw pyopengl trimesh websockets ml-collections==1.1.0" (.whl), and
@@ -17,7 +17,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1|2|3|4}
+stage=${1:?usage: device_queue.sh check|1|2|3|4|5}
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
@@ -52,11 +52,17 @@ runs_3=(
 heldout() {  # the held-out run of idt against the chosen variant $1
   echo "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$1\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
 }
-# 4: sensing (four axes, one compilation), Table 3 through the D435 model, clutter removal.
+# 4: the two sensing curves (depth noise, mask growth: 10 levels x 500 scenes x 6 cells, one
+#    compilation; a stopped run keeps its finished levels).
 runs_4=(
-  "sensing=eval.py:--config=configs/eval_sensing.py:noise,grow,merge,miss $fast --config.figure_scenes=0"
+  "sensing_noise_grow=eval.py:--config=configs/eval_sensing.py:noise,grow $fast --config.figure_scenes=0"
+)
+# 5: Table 3 through the D435 model, clutter removal at the three densities, the other two
+#    segmentation axes.
+runs_5=(
   "eval_paper_realsense=eval.py:--config=configs/eval_paper_realsense.py $fast"
   "eval_clear=eval.py:--config=configs/eval_clear.py:presets --config.env.camera_caster=culled"
+  "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss $fast --config.figure_scenes=0"
 )
 
 queue() {  # runs the given specs one at a time within the deadline
@@ -66,7 +72,7 @@ queue() {  # runs the given specs one at a time within the deadline
 
 case "$stage" in
   check)
-    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "$(heldout idt_plus)")
+    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "$(heldout idt_plus)")
     eval "python scripts/run_evals.py --out /tmp/device_queue_check --check $(printf '"%s" ' "${all[@]}")"
     ;;
   1)
@@ -98,8 +104,11 @@ case "$stage" in
   4)
     queue "${runs_4[@]}"
     ;;
+  5)
+    queue "${runs_5[@]}"
+    ;;
   *)
-    echo "usage: device_queue.sh check|1|2|3|4" >&2
+    echo "usage: device_queue.sh check|1|2|3|4|5" >&2
     exit 2
     ;;
 esac
