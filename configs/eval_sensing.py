@@ -7,6 +7,10 @@ compilation (the ``enabled`` flags are compiled in: the perfect camera is ``eval
     python eval.py --config=configs/eval_sensing.py:merge    # a neighbour merged into the mask
     python eval.py --config=configs/eval_sensing.py:miss     # small objects missed
     python eval.py --config=configs/eval_sensing.py:noise,grow,merge,miss   # all four, one compilation
+    python eval.py --config=configs/eval_sensing.py:noise=0.2,grow=1           # single levels of axes
+
+An item ``AXIS=LEVEL`` runs only that level of the axis (one of the axis's levels below);
+items of one axis may repeat with different levels, a bare ``AXIS`` runs all its levels.
 
 Several axes run one after another in one process and share its compiled program; each
 axis measures what its own run would. A segmentation axis in a run that also has the depth
@@ -36,11 +40,33 @@ AXES = {
 DEPTH_OFF = {"subpixel": 0.0, "shadow": False, "edge_dropout": 0.0, "quantum_m": 0.0}
 
 
+def _parse_axes(axes: str):
+    """``"noise,grow=1,grow=2"`` -> [(axis, levels)], the levels of each item in its axis's order."""
+    chosen = {}
+    for item in axes.split(","):
+        axis, has_level, level = item.partition("=")
+        if axis not in AXES:
+            raise ValueError(f"eval_sensing: an axis must be one of {tuple(AXES)}, got {item!r} in {axes!r}")
+        levels = AXES[axis][2]
+        if has_level:
+            try:
+                value = type(levels[0])(float(level))
+            except ValueError:
+                value = None
+            if value not in levels or float(level) != value:
+                raise ValueError(f"eval_sensing: level {level!r} of {axis} is not one of its levels {levels}")
+            picked = {value}
+        else:
+            picked = set(levels)
+        if axis in chosen and (not has_level or value in chosen[axis]):
+            raise ValueError(f"eval_sensing: {axis} is asked for twice in {axes!r}")
+        chosen[axis] = chosen.get(axis, set()) | picked
+    return [(axis, tuple(v for v in AXES[axis][2] if v in picked)) for axis, picked in chosen.items()]
+
+
 def get_config(axes: str = "noise"):
-    names = axes.split(",")
-    unknown = [a for a in names if a not in AXES]
-    if unknown or len(set(names)) != len(names):
-        raise ValueError(f"eval_sensing: the axis must be one of {tuple(AXES)} (comma-separated, each once), got {axes!r}")
+    chosen = _parse_axes(axes)
+    names = [axis for axis, _ in chosen]
     groups = {AXES[a][0] for a in names}
     mixed = len(groups) > 1
     c = eval_paper.get_config()
@@ -54,8 +80,8 @@ def get_config(axes: str = "noise"):
         c.env.depth_model.update(DEPTH_OFF)
     d435 = sensing.DepthModel()
     sweep = []
-    for axis in names:
-        group, field, levels = AXES[axis]
+    for axis, levels in chosen:
+        group, field, _ = AXES[axis]
         for level in levels:
             if mixed and group == "depth_model":
                 sweep.append({group: {**{k: getattr(d435, k) for k in DEPTH_OFF}, field: level}})

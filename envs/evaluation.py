@@ -384,6 +384,15 @@ def validate_config(config):
         raise ValueError(f"unknown protocol {config.protocol!r} in the eval config; known: {protocols.PROTOCOLS}")
     if not config.methods:
         raise ValueError("eval config methods is empty")
+    if isinstance(config.methods, str):
+        # A command line's tuple whose quotes a shell took off arrives as one string.
+        raise ValueError(f"eval config methods must be a tuple of policy names, got the string {config.methods!r} "
+                         "(on a command line: '--config.methods=(\"idt\",\"pca\")')")
+    for module in config.get("policy_modules", ()):
+        importlib.import_module(module)  # registers its policies
+    unknown = [m for m in config.methods if m not in policies_lib.names()]
+    if unknown:
+        raise ValueError(f"eval config methods: unknown policies {unknown}; registered: {policies_lib.names()}")
 
 
 def run(config, progress_bar=True) -> dict:

@@ -16,7 +16,8 @@ a ``--config=...`` among the flags replaces ``configs/NAME.py``. With ``--one_at
 less than ``--min_run_s`` is skipped. A stopped run is packed like a finished one, so a
 device call that runs out of time still returns what its runs wrote.
 ``--check`` only parses every run's flags as its script would (the config file, then each
-override) and names the runs that fail: run it here before a device call.
+override; an ``eval.py`` run's config also through the evaluation's own validation: policy
+names, protocol, sizes) and names the runs that fail: run it here before a device call.
 Writes ``OUT/NAME.tgz`` only (one file per run: a device machine returns few files) holding
 the workdir (written under ``--workroot``: summary.json, summary.md, trials.jsonl, plots,
 the run's log with its wall time), and prints each run's summary table and wall time last.
@@ -113,8 +114,9 @@ def run_one_at_a_time(runs, out, env, deadline, min_run_s):
 
 
 # Parses each run's flags as its script does (absl and ml_collections' config flag, the
-# overrides applied to the loaded config) and stops there: an override before its file, an
-# unknown field or a value of the wrong type fails here, not after a device call started.
+# overrides applied to the loaded config; eval.py's validation of the result) and stops
+# there: an override before its file, an unknown field, a value of the wrong type or an
+# unknown policy fails here, not after a device call started.
 # One process for all runs, each with its own flag registry (the config flag finds its
 # overrides in the argv it is given): the imports are paid once.
 _PARSE_ONLY = """
@@ -122,13 +124,16 @@ import json, sys
 sys.path.insert(0, sys.argv[1])
 from absl import flags
 from ml_collections import config_flags
-for argv in json.load(sys.stdin):
+for script, argv in json.load(sys.stdin):
     argv = ["run"] + argv
     registry = flags.FlagValues()
     config = config_flags.DEFINE_config_file("config", None, flag_values=registry, lock_config=True, sys_argv=argv)
     try:
         registry(argv, known_only=True)
         config.value.workdir
+        if script == "eval.py":
+            from envs import evaluation
+            evaluation.validate_config(config.value)
         answer = None
     except BaseException as e:  # absl's parse errors, a config file that raises, SystemExit
         answer = f"{type(e).__name__}: {e}".splitlines()[0][:300]
@@ -138,7 +143,8 @@ for argv in json.load(sys.stdin):
 
 def check(runs) -> list:
     """-> an error line per run whose flags do not parse (empty: all parse)."""
-    proc = subprocess.run([sys.executable, "-c", _PARSE_ONLY, ROOT], input=json.dumps([cmd[2:] for _, _, cmd in runs]),
+    argvs = [(os.path.basename(cmd[1]), cmd[2:]) for _, _, cmd in runs]
+    proc = subprocess.run([sys.executable, "-c", _PARSE_ONLY, ROOT], input=json.dumps(argvs),
                           cwd=ROOT, capture_output=True, text=True)
     answers = [json.loads(line) for line in proc.stdout.splitlines()]
     if proc.returncode != 0 or len(answers) != len(runs):

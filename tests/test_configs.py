@@ -138,9 +138,26 @@ def test_sensing_sweep_enables_its_model_and_sweeps_one_field():
     c = sensing.get_config("grow")
     assert c.env.segmentation_model["enabled"] and [s["segmentation_model"]["grow_px"] for s in c.sweep] == [-2, -1, 0, 1, 2]
     assert sensing.get_config("miss").env.segmentation_model["miss_area_px"] == 400
-    for bad in ("blur", "grow,grow", "noise,"):
+    for bad in ("blur", "noise,"):
         with pytest.raises(ValueError, match="axis must be one of"):
             sensing.get_config(bad)
+    for bad in ("grow,grow", "grow=1,grow=1", "grow,grow=1"):
+        with pytest.raises(ValueError, match="asked for twice"):
+            sensing.get_config(bad)
+    for bad in ("grow=3", "grow=0.5", "noise=x", "noise=0.3"):
+        with pytest.raises(ValueError, match="is not one of its levels"):
+            sensing.get_config(bad)
+
+
+def test_sensing_single_levels_keep_their_axis_order_and_the_mixed_run_rule():
+    """``AXIS=LEVEL`` items run those levels only (a stopped run's remainder), in the axis's
+    order, with the same settings as the full run's entries for those levels."""
+    sensing = importlib.import_module("configs.eval_sensing")
+    rest, full = sensing.get_config("noise=0.2,grow=2,grow=0"), sensing.get_config("noise,grow")
+    want = [full.sweep[4], full.sweep[7], full.sweep[9]]  # noise 0.2, grow 0, grow 2
+    assert list(rest.sweep) == want
+    assert rest.env.depth_model.to_dict() == full.env.depth_model.to_dict()
+    assert [s["segmentation_model"]["grow_px"] for s in sensing.get_config("grow=-1").sweep] == [-1]
 
 
 def test_sensing_axes_in_one_run_measure_what_their_own_runs_would():

@@ -200,6 +200,22 @@ def test_eval_config_refuses_empty_or_negative_counts():
             evaluation.validate_config(c)
 
 
+def test_eval_config_refuses_unknown_policies_before_any_compilation():
+    """A misspelt method, or a methods tuple that a shell flattened into one string, is named
+    by the config check, not by the policy registry after the env was built."""
+    from envs import evaluation
+
+    import ml_collections
+
+    for methods, phrase in ((("idt", "idt_pluss"), "unknown policies \\['idt_pluss'\\]"), ("idt,pca", "must be a tuple")):
+        c = ml_collections.ConfigDict(dict(evaluation.default_config().to_dict(), methods=methods))
+        with pytest.raises(ValueError, match=phrase):
+            evaluation.validate_config(c)
+    c = evaluation.default_config()
+    c.methods = ("idt", "idt_plus_peak", "ggcnn")
+    evaluation.validate_config(c)
+
+
 @pytest.mark.parametrize("cli, config", [("eval.py", "configs/eval_quick.py"), ("train.py", "configs/fast.py")])
 @pytest.mark.slow
 def test_unknown_config_field_is_one_line_naming_it(cli, config):

@@ -255,20 +255,23 @@ def test_run_evals_passes_a_runs_own_config_file_before_every_override():
 
 
 def test_run_evals_check_parses_every_runs_flags_without_running_them(tmp_path):
-    """--check: a misspelt field and a value of the wrong type are named per run before any
-    run starts; nothing is written to --out."""
+    """--check: a misspelt field, a value of the wrong type and an unknown policy (here a
+    methods tuple whose quotes a shell took off) are named per run before any run starts; a
+    quoted tuple of registered names passes; nothing is written to --out."""
     out = tmp_path / "out"
     proc = subprocess.run(
         [sys.executable, os.path.join(ROOT, "scripts", "run_evals.py"), "--out", str(out), "--check",
          "good=eval.py:--config=configs/eval_quick.py --config.env.camera_caster=culled",
          "typo=eval.py:--config=configs/eval_quick.py --config.env.camera_castr=culled",
-         "type=eval.py:--config=configs/eval_quick.py --config.scenes=many"],
+         "type=eval.py:--config=configs/eval_quick.py --config.scenes=many",
+         "unquoted=eval.py:--config=configs/eval_quick.py --config.methods=(idt,pca)",
+         """quoted=eval.py:--config=configs/eval_quick.py '--config.methods=("idt","idt_plus")'"""],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 1, proc.stderr
     lines = proc.stdout.splitlines()
-    assert [line.split(":")[0] for line in lines] == ["typo", "type"]
-    assert "camera_castr" in lines[0] and "many" in lines[1]
+    assert [line.split(":")[0] for line in lines] == ["typo", "type", "unquoted"]
+    assert "camera_castr" in lines[0] and "many" in lines[1] and "unknown policies" in lines[2]
     assert not os.listdir(out)
 
 
