@@ -392,7 +392,7 @@ def validate_config(config):
         importlib.import_module(module)  # registers its policies
     unknown = [m for m in config.methods if m not in policies_lib.names()]
     if unknown:
-        raise ValueError(f"eval config methods: unknown policies {unknown}; registered: {policies_lib.names()}")
+        raise ValueError(f"eval config methods: unknown policy name(s) {unknown}; registered: {policies_lib.names()}")
 
 
 def run(config, progress_bar=True) -> dict:

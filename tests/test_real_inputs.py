@@ -207,7 +207,7 @@ def test_eval_config_refuses_unknown_policies_before_any_compilation():
 
     import ml_collections
 
-    for methods, phrase in ((("idt", "idt_pluss"), "unknown policies \\['idt_pluss'\\]"), ("idt,pca", "must be a tuple")):
+    for methods, phrase in ((("idt", "idt_pluss"), "unknown policy name\\(s\\) \\['idt_pluss'\\]"), ("idt,pca", "must be a tuple")):
         c = ml_collections.ConfigDict(dict(evaluation.default_config().to_dict(), methods=methods))
         with pytest.raises(ValueError, match=phrase):
             evaluation.validate_config(c)

@@ -271,7 +271,7 @@ def test_run_evals_check_parses_every_runs_flags_without_running_them(tmp_path):
     assert proc.returncode == 1, proc.stderr
     lines = proc.stdout.splitlines()
     assert [line.split(":")[0] for line in lines] == ["typo", "type", "unquoted"]
-    assert "camera_castr" in lines[0] and "many" in lines[1] and "unknown policies" in lines[2]
+    assert "camera_castr" in lines[0] and "many" in lines[1] and "unknown policy" in lines[2]
     assert not os.listdir(out)
 
 
