@@ -8,7 +8,7 @@
 #   bash bench/device_queue.sh 1          # on the device; carry .whl and .wp1
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp2 and .wp3
 #   bash bench/device_queue.sh 3          # the next; carry .wp4 (MJX-Warp is complete from here)
-#   bash bench/device_queue.sh 4 | 5      # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 4 | 5 | 6  # more calls on the same machine; carry nothing
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
 # mujoco-mjx==4.2.0 glfw pyopengl trimesh websockets ml-collections==1.1.0" (.whl), and
@@ -19,7 +19,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1|2|3|4|5}
+stage=${1:?usage: device_queue.sh check|1|2|3|4|5|6}
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
@@ -61,10 +61,15 @@ runs_3=(
 runs_4=(
   "sensing_rest=eval.py:--config=configs/eval_sensing.py:noise=0.2,grow=0,grow=1,grow=2 $fast --config.figure_scenes=0"
 )
-# 5: Table 3 through the D435 model, clutter removal at the three densities, the other two
-#    segmentation axes.
+# 5: the noise-robust top reading (planner_top_reading=median3_min) at the two noise levels
+#    where the minimum's bias cost most (docs/results.md, Sensing), then Table 3 through the
+#    D435 model.
 runs_5=(
+  "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 $fast --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
   "eval_paper_realsense=eval.py:--config=configs/eval_paper_realsense.py $fast"
+)
+# 6: clutter removal at the three densities, the other two segmentation axes.
+runs_6=(
   "eval_clear=eval.py:--config=configs/eval_clear.py:presets --config.env.camera_caster=culled"
   "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss $fast --config.figure_scenes=0"
 )
@@ -82,7 +87,7 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
 
 case "$stage" in
   check)
-    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "$(heldout idt_plus)")
+    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}"
     ;;
   1)
@@ -122,8 +127,11 @@ case "$stage" in
   5)
     queue "${runs_5[@]}"
     ;;
+  6)
+    queue "${runs_6[@]}"
+    ;;
   *)
-    echo "usage: device_queue.sh check|1|2|3|4|5" >&2
+    echo "usage: device_queue.sh check|1|2|3|4|5|6" >&2
     exit 2
     ;;
 esac

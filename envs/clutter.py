@@ -116,6 +116,9 @@ def default_config() -> ml_collections.ConfigDict:
     c.segmentation_model = ml_collections.ConfigDict(dataclasses.asdict(sensing.SegmentationModel()))
     c.grasp_depth_offset_m = 0.0  # added to the planner's finger-tip depth
     c.min_grasp_height_m = 0.004  # the finger tips never aim lower than this above the table
+    # How the planner reads an object's top from its depths (planner.PlannerConfig.top_reading):
+    # "min", as the paper's methods do, or "median3_min", less biased under depth noise.
+    c.planner_top_reading = "min"
     c.physics = ml_collections.ConfigDict(dataclasses.asdict(scene.PhysicsOptions()))
     # MJX implementation: "jax" (any backend), "warp" (MJX's Warp implementation, for NVIDIA
     # GPUs; needs `pip install -e '.[warp]'`; envs/README.md) or "auto" (the default: "warp"
@@ -286,6 +289,8 @@ class ClutterEnv:
                 raise ValueError(f"{name} must be >= 0 (seconds or metres), got {c[name]!r}")
         if int(c.ray_chunks) < 1 or int(c.placement_candidates) < 1:
             raise ValueError(f"ray_chunks and placement_candidates must be >= 1, got {c.ray_chunks} and {c.placement_candidates}")
+        if c.planner_top_reading not in planner_lib.TOP_READINGS:
+            raise ValueError(f"planner_top_reading must be one of {planner_lib.TOP_READINGS}, got {c.planner_top_reading!r}")
         if c.camera_caster not in CAMERA_CASTERS:
             raise ValueError(f"camera_caster must be one of {CAMERA_CASTERS}, got {c.camera_caster!r}")
         if not c.camera_height_m > 0.3:
@@ -334,6 +339,7 @@ class ClutterEnv:
         figures were measured so. The gripper's dimensions come from :mod:`envs.gripper`, the
         model the env simulates."""
         overrides.setdefault("window_px", 256)
+        overrides.setdefault("top_reading", self.config.planner_top_reading)
         for field, value in gripper.PLANNER_FIELDS.items():
             overrides.setdefault(field, value)
         return planner_lib.PlannerConfig(**overrides).for_camera(self.intrinsics)

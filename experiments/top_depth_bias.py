@@ -25,14 +25,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from configs import eval_paper
-from envs import evaluation, protocols
-from idt_jax import tiles
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # configs/
+
+from configs import eval_paper  # noqa: E402
+from envs import evaluation, protocols  # noqa: E402
+from idt_jax import tiles  # noqa: E402
 
 ESTIMATORS = ("min", "q02", "q05", "q10", "med3_min")
 LEVELS = (0.05, 0.08, 0.12)

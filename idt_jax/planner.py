@@ -62,7 +62,7 @@ from idt_jax.mask_geometry import MaskGeometry, mask_geometry, masked_min_max, w
 from idt_jax.numerics import full_precision
 from idt_jax.proposals import BRANCH_BASELINE, BRANCH_DIVIDED, BRANCH_WHOLE, PROPOSALS, Proposal, Window  # noqa: F401
 from idt_jax import proposals as proposals_lib
-from idt_jax.proposals import finger_tip_depth, grasp_quality, member_top_depth  # noqa: F401 (API)
+from idt_jax.proposals import TOP_READINGS, finger_tip_depth, grasp_quality, member_top_depth  # noqa: F401 (API)
 
 METHODS = ("idt", "maf", "pca", "idt_plus", "idt_aimed", "idt_plus_peak")
 """The paper's three methods, then beyond the paper: ``idt_plus`` (tip-referenced tiles),
@@ -168,6 +168,10 @@ class PlannerConfig:
       peak_clearance_m: ``idt_plus_peak`` reads a ring cell's highest point over the samples
         at least this far outside the area's box, metres: the target's own rim (a mask a
         pixel or two short of the object) and the mixed depths at its edge stay out.
+      top_reading: how the object's top, the grasp depth's reference, is read from the
+        mask's depths (:func:`idt_jax.proposals.member_top_depth`): ``"min"`` (the
+        shallowest reading, as the paper's methods read it) or ``"median3_min"`` (the
+        shallowest of a 3 x 3 median-filtered image: less biased by depth noise).
     """
 
     intrinsics: Intrinsics = Intrinsics()
@@ -196,6 +200,7 @@ class PlannerConfig:
     palm_length_m: float = 0.11
     palm_width_m: float = 0.06
     peak_clearance_m: float = 0.004
+    top_reading: str = "min"
 
     def __post_init__(self):
         _check_intrinsics(self.intrinsics)
@@ -214,6 +219,8 @@ class PlannerConfig:
             raise ValueError("PlannerConfig.max_subareas and pieces_per_band must be >= 1")
         if not 0 < self.background_quantile <= 1:
             raise ValueError("PlannerConfig.background_quantile must be in (0, 1]")
+        if self.top_reading not in proposals_lib.TOP_READINGS:
+            raise ValueError(f"PlannerConfig.top_reading must be one of {proposals_lib.TOP_READINGS}, got {self.top_reading!r}")
         if not 0 <= self.peak_clearance_m < self.margin_m:
             raise ValueError(f"PlannerConfig.peak_clearance_m must be in [0, margin_m), got {self.peak_clearance_m!r}")
 
@@ -510,7 +517,7 @@ def _finish(win: Window, p: Proposal, stats: LabelStats, config: PlannerConfig) 
     center, angle = p.center, p.angle
 
     # Angle, with a fallback to another free direction when the object is too wide.
-    top_depth = member_top_depth(win, p.member)
+    top_depth = member_top_depth(win, p.member, config.top_reading)
     m_per_sample = top_depth / k.fx * pixel
     # Metric extents: back-project every window pixel with its own depth (holes: the top's).
     d_metric = jnp.where(ok_w, d_w, top_depth)

@@ -205,10 +205,29 @@ def finger_tip_depth(top_depth, background, config):
     return jnp.where(background > 0, jnp.minimum(tip, background - config.table_clearance_m), tip)
 
 
-def member_top_depth(win: Window, member):
-    """The shallowest reading among the ``member`` samples (the object's mean depth when
-    they hold none): the top the grasp depth is measured from."""
-    top = jnp.min(jnp.where(member & tiles_lib.valid_depth(win.depth), win.depth, jnp.inf))
+TOP_READINGS = ("min", "median3_min")
+
+
+def median3(depth):
+    """(H, W) 3 x 3 median of each sample's valid neighbours (itself included; NaN where
+    none has a reading). On a strided window the neighbours are the adjacent samples."""
+    d = jnp.where(tiles_lib.valid_depth(depth), depth, jnp.nan)
+    padded = jnp.pad(d, 1, constant_values=jnp.nan)
+    h, w = depth.shape
+    return jnp.nanmedian(jnp.stack([padded[i : i + h, j : j + w] for i in range(3) for j in range(3)]), axis=0)
+
+
+def member_top_depth(win: Window, member, reading: str = "min"):
+    """The top the grasp depth is measured from (the object's mean depth when the
+    ``member`` samples hold no reading): ``"min"``, their shallowest reading; or
+    ``"median3_min"``, their shallowest after a 3 x 3 median of the window's readings. The
+    minimum of many noisy readings lies above the true top (under the D435 model at 0.08 px
+    by a median 5 mm; the median's minimum 2 mm, and 0.1 mm or less on an exact image:
+    docs/results.md, "Sensing")."""
+    if reading not in TOP_READINGS:
+        raise ValueError(f"top reading must be one of {TOP_READINGS}, got {reading!r}")
+    depth = win.depth if reading == "min" else median3(win.depth)
+    top = jnp.min(jnp.where(member & tiles_lib.valid_depth(depth), depth, jnp.inf))
     return jnp.where(jnp.isfinite(top), top, win.object_depth)
 
 
@@ -280,7 +299,7 @@ def _propose_iaf17(win: Window, model, config, tip_referenced: bool, aimed: bool
         is_ring = jnp.zeros(layout.n_areas, bool).at[jnp.asarray(layout.ring_area)].set(True)
         area_depth = jnp.where(is_ring & (n_top > 0), top, area_depth)
     if tip_referenced:
-        tip = finger_tip_depth(member_top_depth(win, member), win.background, config)
+        tip = finger_tip_depth(member_top_depth(win, member, config.top_reading), win.background, config)
         values, _, _ = tiles_lib.normalise_to_level(area_depth, tile.valid, tip, layout)
         image = tiles_lib.render_tile(values, layout)
         ring_free = area_depth[jnp.asarray(layout.ring_area)] > tip  # the pads pass above

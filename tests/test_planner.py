@@ -768,3 +768,48 @@ def test_idt_plus_peak_plans_the_synthetic_scene_and_reads_ring_cells_at_their_p
     a = planner.plan_scene(lone, lone_seg, method="idt_plus", max_objects=1)
     b = planner.plan_scene(lone, lone_seg, method="idt_plus_peak", max_objects=1)
     np.testing.assert_allclose([float(b.angle[0]), float(b.u[0]), float(b.v[0])], [float(a.angle[0]), float(a.u[0]), float(a.v[0])])
+
+
+def test_median3_matches_a_pixel_loop_reference():
+    """proposals.median3: each sample's median over its valid 3 x 3 neighbours (holes and
+    the outside left out), NaN where none is valid."""
+    from idt_jax import proposals
+
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.5, 0.6, (7, 9)).astype(np.float32)
+    depth[rng.uniform(size=depth.shape) < 0.3] = 0.0
+    depth[0:3, 0:3] = 0.0  # a pixel whose neighbours are all holes
+    want = np.full(depth.shape, np.nan, np.float32)
+    for i in range(depth.shape[0]):
+        for j in range(depth.shape[1]):
+            block = depth[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2]
+            valid = block[block > 0]
+            if valid.size:
+                want[i, j] = np.median(valid)
+    got = np.asarray(proposals.median3(jnp.asarray(depth)))
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    np.testing.assert_allclose(got[~np.isnan(want)], want[~np.isnan(want)], rtol=0, atol=1e-7)
+
+
+def test_median3_top_reading_is_less_biased_by_depth_noise():
+    """A flat top under 3 mm of Gaussian depth noise: the mask's minimum reads it well above
+    the true top (the grasp planned high), the 3 x 3 median's minimum less than half as far;
+    on the exact image both read the top exactly."""
+    mask = rectangle(320, 240, 40, 70, 20.0)
+    exact = scene(mask)
+    noisy = exact.copy()
+    noisy[mask] += np.random.default_rng(0).normal(0.0, 0.003, int(mask.sum())).astype(np.float32)
+    smooth = PlannerConfig(top_reading="median3_min")
+    tops = {}
+    for name, config in (("min", CFG), ("median3_min", smooth)):
+        for image, depth in (("exact", exact), ("noisy", noisy)):
+            g = planner.plan_grasp(depth, mask, method="pca", config=config, background=jnp.float32(TABLE))
+            assert bool(g.valid), (name, image)
+            tops[name, image] = float(g.surface_depth)
+    assert tops["min", "exact"] == pytest.approx(TOP, abs=1e-6)
+    assert tops["median3_min", "exact"] == pytest.approx(TOP, abs=1e-6)
+    bias_min, bias_median = TOP - tops["min", "noisy"], TOP - tops["median3_min", "noisy"]
+    assert bias_min > 0.006  # the least of ~2,800 readings: here 3.9 sigma above the top
+    assert 0 < bias_median < 0.5 * bias_min
+    with pytest.raises(ValueError, match="top_reading"):
+        PlannerConfig(top_reading="mean")
