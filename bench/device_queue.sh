@@ -32,10 +32,15 @@ candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm
 #    the evaluation's earlier defaults, the "before" of the wall-time table; then, if time is
 #    left, MJX-JAX with all 6,000 worlds in one call and the culled caster (an "after" on
 #    JAX alone, should call 3 never start).
-runs_1=(
+#    Between them, the training once more with XLA's while loops recorded as CUDA graphs
+#    (its 60,000 steps of ~240 us are kernel launches more than arithmetic: docs/benchmarks.md).
+train_1=(
   "train_paper_draw50=train.py:--config=configs/paper.py --config.steps_per_draw=50"
   "train_paper=train.py:--config=configs/paper.py"
   "train_paper_draw50_warm=train.py:--config=configs/paper.py --config.steps_per_draw=50"
+)
+graphs_flags="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+runs_1=(
   "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
   "eval_paper_jax_fast=eval.py:$paper $fast --config.env.physics_impl=jax"
 )
@@ -87,7 +92,7 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
 
 case "$stage" in
   check)
-    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "$(heldout idt_plus)")
+    all=("${train_1[@]}" "${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}"
     ;;
   1)
@@ -95,6 +100,13 @@ case "$stage" in
     stash_warp_parts
     nvidia-smi --query-gpu=name,memory.used,utilization.gpu --format=csv,noheader
     rm -rf ~/.cache/idt_jax
+    t0=$(date +%s)
+    queue "${train_1[@]}"
+    t1=$(date +%s)
+    XLA_FLAGS="$graphs_flags" timeout 150 python train.py --config=configs/paper.py --config.workdir=/tmp/train_paper_graphs 2>&1 \
+      | tr '\r' '\n' | grep -E "^trained|^wall time|^exhaustive|Error" | tail -6
+    echo "== train_paper_graphs (XLA_FLAGS=$graphs_flags): wall $(($(date +%s) - t1)) s"
+    deadline=$((deadline - $(date +%s) + t0))
     queue "${runs_1[@]}"
     ;;
   2)
