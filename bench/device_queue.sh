@@ -28,7 +28,7 @@ paper="--config=configs/eval_paper.py"
 fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.camera_caster=culled"
 candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
-# 1: training wall time (issue targets: <= 20 s with compilation) and Table 3 on MJX-JAX at
+# 1: training wall time (target: <= 20 s with compilation) and Table 3 on MJX-JAX at
 #    the evaluation's earlier defaults, the "before" of the wall-time table; then, if time is
 #    left, MJX-JAX with all 6,000 worlds in one call and the culled caster (an "after" on
 #    JAX alone, should call 3 never start).
@@ -127,7 +127,7 @@ case "$stage" in
     rm -rf ~/.cache/idt_jax
     t0=$(date +%s) && total=$deadline && deadline=$((total - 150))
     queue "${runs_3[@]}"
-    # The physics bench (issue targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo
+    # The physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo
     # in the same run), with both casters, in what is left of the call.
     timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
       --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
