@@ -8,10 +8,14 @@ the clutter env and trains the dense ``ggcnn`` network on them (envs/grasp_data.
 last line gives the held-out figures.
 """
 
-from absl import app, logging
-from ml_collections import config_flags
+import time
 
-from idt_jax import compile_cache
+_STARTED = time.perf_counter()  # before the imports: the wall time split names what they cost
+
+from absl import app, logging  # noqa: E402
+from ml_collections import config_flags  # noqa: E402
+
+from idt_jax import compile_cache  # noqa: E402
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "training config file (configs/*.py)", lock_config=True)
 _CACHE = compile_cache.define_flag()
@@ -45,6 +49,12 @@ def main(argv):
     print(
         f"wall time: first chunk (compiles) {t['first_chunk_s']:.1f} s, training {t['train_s']:.1f} s, "
         f"evaluation {t['evaluation_s']:.1f} s, checkpoints {t['checkpoint_s']:.1f} s"
+    )
+    process_s = time.perf_counter() - _STARTED
+    print(
+        f"process so far {process_s:.1f} s: before training {result['setup_s']:.1f} s (config, device, network "
+        f"initialisation), training {result['wall_s']:.1f} s, final model {result['save_s']:.1f} s, imports and the rest "
+        f"{process_s - result['setup_s'] - result['wall_s'] - result['save_s']:.1f} s"
     )
     print(f"exhaustive_accuracy={result['exhaustive_accuracy']:.6f}")
 

@@ -104,7 +104,7 @@ case "$stage" in
     queue "${train_1[@]}"
     t1=$(date +%s)
     XLA_FLAGS="$graphs_flags" timeout 150 python train.py --config=configs/paper.py --config.workdir=/tmp/train_paper_graphs 2>&1 \
-      | tr '\r' '\n' | grep -E "^trained|^wall time|^exhaustive|Error" | tail -6
+      | tr '\r' '\n' | grep -E "^trained|^wall time|^process|^exhaustive|Error" | tail -6
     echo "== train_paper_graphs (XLA_FLAGS=$graphs_flags): wall $(($(date +%s) - t1)) s"
     deadline=$((deadline - $(date +%s) + t0))
     queue "${runs_1[@]}"

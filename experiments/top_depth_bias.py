@@ -10,7 +10,8 @@ image's minimum over the same exact mask:
 
 - ``min``: the shallowest reading (the planner's);
 - ``q02``, ``q05``, ``q10``: that quantile of the mask's readings;
-- ``med3_min``: the shallowest reading of a 3 x 3 median-filtered image (holes left out).
+- ``med3_min``: the shallowest reading of a 3 x 3 median-filtered image (holes left out;
+  the planner's ``top_reading="median3_min"``).
 
 For each disparity error (the D435 model's other terms at their defaults) and for the exact
 image itself (what an estimator costs a perfect camera: a quantile of a dome lies below its
@@ -36,27 +37,18 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 
 from configs import eval_paper  # noqa: E402
 from envs import evaluation, protocols  # noqa: E402
-from idt_jax import tiles  # noqa: E402
+from idt_jax import proposals, tiles  # noqa: E402
 
 ESTIMATORS = ("min", "q02", "q05", "q10", "med3_min")
 LEVELS = (0.05, 0.08, 0.12)
 MIN_PIXELS = 20  # the planner's smallest mask at 640 x 480 is 20 px; smaller objects are left out
 
 
-def median3(depth):
-    """3 x 3 median of the valid readings around each pixel (NaN where none is valid)."""
-    d = jnp.where(tiles.valid_depth(depth), depth, jnp.nan)
-    padded = jnp.pad(d, 1, constant_values=jnp.nan)
-    h, w = depth.shape
-    stack = jnp.stack([padded[i : i + h, j : j + w] for i in range(3) for j in range(3)])
-    return jnp.nanmedian(stack, axis=0)
-
-
 def top_estimates(depth, mask):
     """(len(ESTIMATORS),) estimates of the top depth (metres) of the object under ``mask``."""
     ok = mask & tiles.valid_depth(depth)
     values = jnp.where(ok, depth, jnp.nan).ravel()
-    filtered = median3(depth)
+    filtered = proposals.median3(depth)  # the planner's "median3_min" filter
     return jnp.stack([
         jnp.nanmin(values),
         jnp.nanquantile(values, 0.02),

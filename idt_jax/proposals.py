@@ -222,7 +222,7 @@ def member_top_depth(win: Window, member, reading: str = "min"):
     ``member`` samples hold no reading): ``"min"``, their shallowest reading; or
     ``"median3_min"``, their shallowest after a 3 x 3 median of the window's readings. The
     minimum of many noisy readings lies above the true top (under the D435 model at 0.08 px
-    by a median 5 mm; the median's minimum 2 mm, and 0.1 mm or less on an exact image:
+    by a median 5 mm; the median's minimum 2 mm, and 0.2 mm or less on an exact image:
     docs/results.md, "Sensing")."""
     if reading not in TOP_READINGS:
         raise ValueError(f"top reading must be one of {TOP_READINGS}, got {reading!r}")

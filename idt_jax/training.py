@@ -316,6 +316,7 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
     ``checkpoints/<epoch>`` (orbax, when ``c.checkpoint``) and ``model.msgpack/json``
     (the final model, loadable with :func:`idt_jax.gpem.load_model`).
     """
+    t_entry = time.perf_counter()
     validate_config(c)
     workdir = pathlib.Path(c.workdir)
     layout = tiles_lib.get_layout(c.layout)
@@ -428,6 +429,10 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
     summary["samples"] = int(state.step) * c.batch_size
     summary["wall_s"] = time.perf_counter() - t_start
     summary["timings"] = timings
+    # Before the first chunk: the config, the device's start, the network's initialisation
+    # and the train chunk's construction; seconds, outside wall_s.
+    summary["setup_s"] = t_start - t_entry
+    t_save = time.perf_counter()
     gpem.save_model(
         workdir / "model",
         state.model,
@@ -442,5 +447,6 @@ def train(c: ml_collections.ConfigDict, log=print, on_epoch_end=None) -> dict:
             "timings": timings,
         },
     )
+    summary["save_s"] = time.perf_counter() - t_save  # the final model's files, after wall_s
     summary["model"] = state.model
     return summary

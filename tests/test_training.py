@@ -199,5 +199,6 @@ def test_training_reports_where_its_time_went(tmp_path):
     assert set(t) == {"first_chunk_s", "train_s", "evaluation_s", "checkpoint_s"}
     assert t["first_chunk_s"] > 0 and t["train_s"] > 0 and t["evaluation_s"] > 0 and t["checkpoint_s"] > 0
     assert sum(t.values()) <= result["wall_s"]
+    assert result["setup_s"] > 0 and result["save_s"] > 0  # before and after wall_s
     meta = json.loads((tmp_path / "model.json").read_text())
     assert meta["timings"] == pytest.approx(t) and meta["wall_s"] == pytest.approx(result["wall_s"])
