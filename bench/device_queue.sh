@@ -8,7 +8,7 @@
 #   bash bench/device_queue.sh 1          # on the device; carry .whl and .wp1
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp2 and .wp3
 #   bash bench/device_queue.sh 3          # the next; carry .wp4 (MJX-Warp is complete from here)
-#   bash bench/device_queue.sh 4 | 5 | 6  # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 4 ... 7    # more calls on the same machine; carry nothing
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
 # mujoco-mjx==4.2.0 glfw pyopengl trimesh websockets ml-collections==1.1.0" (.whl), and
@@ -19,7 +19,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1|2|3|4|5|6}
+stage=${1:?usage: device_queue.sh check|1|2|3|4|5|6|7}
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
@@ -78,6 +78,12 @@ runs_6=(
   "eval_clear=eval.py:--config=configs/eval_clear.py:presets --config.env.camera_caster=culled"
   "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss $fast --config.figure_scenes=0"
 )
+# 7: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
+#    262,144 executed attempts, then the training): the generation rate against the target
+#    of 1M attempts in 10 minutes, and a first trained ggcnn. After call 3 (Warp installed).
+runs_7=(
+  "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
+)
 
 queue() {  # runs the given specs one at a time within the deadline
   python scripts/run_evals.py --out "$out" --one_at_a_time --deadline_s "$deadline" --min_run_s 30 "$@" 2>&1 \
@@ -92,7 +98,7 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
 
 case "$stage" in
   check)
-    all=("${train_1[@]}" "${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "$(heldout idt_plus)")
+    all=("${train_1[@]}" "${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}" || exit 1
     # What each call carries must fit a call's 64 MiB beside the working tree (with 2 MiB
     # to spare: a call of 66.9 MB was refused).
@@ -153,8 +159,11 @@ case "$stage" in
   6)
     queue "${runs_6[@]}"
     ;;
+  7)
+    queue "${runs_7[@]}"
+    ;;
   *)
-    echo "usage: device_queue.sh check|1|2|3|4|5|6" >&2
+    echo "usage: device_queue.sh check|1|2|3|4|5|6|7" >&2
     exit 2
     ;;
 esac
