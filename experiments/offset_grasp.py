@@ -83,7 +83,6 @@ def run(object_name, offsets, torsions, z, width):
         return info, d.qpos[a : a + 7], d.xipos[handles.object_body[0]]
 
     run_attempt = scene.jit(attempt)
-    rows = []
     for torsion in torsions:
         for offset in offsets:
             t = time.perf_counter()
@@ -91,15 +90,14 @@ def run(object_name, offsets, torsions, z, width):
             pose = np.asarray(info.trace[5])
             tilt = np.degrees(np.abs(_pitch(pose[:, 3:]) - _pitch(np.asarray(rest)[3:])))
             static, peak = critical_offsets(spec.mass_kg, torsion, schedule)
-            rows.append(dict(
+            yield dict(
                 object=object_name, mass_kg=spec.mass_kg, torsion_m=float(torsion), offset_m=float(offset),
                 # the grasp's distance from the centre of mass along the long axis, as placed
                 com_offset_m=float(abs(offset - float(com[0]))),
                 reason=ge.REASONS[int(info.reason)], lift_m=float(info.lift_m), max_tilt_deg=float(tilt.max()),
                 end_tilt_deg=float(tilt[-1]), critical_static_m=static, critical_lift_m=peak,
                 seconds=time.perf_counter() - t,
-            ))
-            yield rows[-1]
+            )
 
 
 def main():

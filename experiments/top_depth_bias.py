@@ -71,32 +71,32 @@ def run(scenes: int, draws: int, seed: int = 0):
         depth, seg = env.observe(state)
         return depth, seg, state.slot_object
 
-    @jax.jit
-    def estimates(depth, seg, key, subpixel):
-        noisy, _ = env.perceive(depth, seg, key, params.replace(subpixel=jnp.float32(subpixel)))
-        per_slot = lambda s: jnp.concatenate([top_estimates(noisy, seg == s), top_estimates(depth, seg == s)[:1]])
-        return jax.vmap(per_slot)(jnp.arange(1, n_slots + 1)), jnp.sum(seg[None] == jnp.arange(1, n_slots + 1)[:, None, None], axis=(1, 2))
+    slots = jnp.arange(1, n_slots + 1)
+    per_slot = jax.jit(lambda depth, seg: jax.vmap(lambda s: top_estimates(depth, seg == s))(slots))
 
-    exact_estimates = jax.jit(lambda depth, seg: jax.vmap(lambda s: top_estimates(depth, seg == s))(jnp.arange(1, n_slots + 1)))
+    @jax.jit
+    def noisy_estimates(depth, seg, key, subpixel):
+        noisy, _ = env.perceive(depth, seg, key, params.replace(subpixel=jnp.float32(subpixel)))
+        return per_slot(noisy, seg)
+
     rows = []  # (object, level or "exact", estimator index, error m)
     for e, exp in enumerate(config.experiments):
         mask = np.asarray(env.object_mask(exp))
         for s, key in enumerate(evaluation.scene_keys(seed, e, 0, scenes)):
             depth, seg, slot_object = scene(key, mask)
-            exact = np.asarray(exact_estimates(depth, seg))
+            # Each slot's truth: the exact image's minimum over its exact mask, column 0.
+            exact = np.asarray(per_slot(depth, seg))
+            pixels = np.sum(np.asarray(seg)[None] == np.arange(1, n_slots + 1)[:, None, None], axis=(1, 2))
+            seen = [i for i in range(n_slots) if pixels[i] >= MIN_PIXELS]
             for level in LEVELS:
                 for k in range(draws):
                     draw_key = jax.random.fold_in(jax.random.fold_in(jnp.asarray(key), 1000 + k), int(level * 1000))
-                    est, pixels = estimates(depth, seg, draw_key, level)
-                    est, pixels = np.asarray(est), np.asarray(pixels)
-                    for i in range(n_slots):
-                        if pixels[i] < MIN_PIXELS:
-                            continue
+                    est = np.asarray(noisy_estimates(depth, seg, draw_key, level))
+                    for i in seen:
                         name = env.object_names[int(slot_object[i])]
-                        truth = est[i, -1]
-                        rows += [(name, level, j, float(est[i, j] - truth)) for j in range(len(ESTIMATORS))]
-            for i in range(n_slots):
-                if np.isfinite(exact[i, 0]) and np.sum(np.asarray(seg) == i + 1) >= MIN_PIXELS:
+                        rows += [(name, level, j, float(est[i, j] - exact[i, 0])) for j in range(len(ESTIMATORS))]
+            for i in seen:
+                if np.isfinite(exact[i, 0]):
                     name = env.object_names[int(slot_object[i])]
                     rows += [(name, "exact", j, float(exact[i, j] - exact[i, 0])) for j in range(len(ESTIMATORS))]
     return rows
