@@ -5,17 +5,20 @@
 # prints their tables last.
 #
 #   bash bench/device_queue.sh check      # here, before any call: every run's flags and config parse
-#   bash bench/device_queue.sh 1          # on the device; carry .whl and .wp1
-#   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp2 and .wp3
-#   bash bench/device_queue.sh 3          # the next; carry .wp4 (MJX-Warp is complete from here)
-#   bash bench/device_queue.sh 4 ... 7    # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 1          # on the device; carry .whl, .wp1 and .wp2
+#   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
+#                                         # (MJX-Warp is complete from here)
+#   bash bench/device_queue.sh 3 ... 7    # more calls on the same machine; carry nothing
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
-# mujoco-mjx==4.2.0 glfw pyopengl trimesh websockets ml-collections==1.1.0" (.whl), and
+# mujoco-mjx==4.2.0 glfw trimesh websockets ml-collections==1.1.0" (.whl; no PyOpenGL: no call renders), and
 # bash bench/pack_warp.sh 1.20.1 (.wp1 ... .wp4, 20 MB each). A machine takes at most 64 MiB
-# per call, the working tree included: call 1 installs the wheels into /tmp/site, and every
-# call keeps the Warp parts it carries in /tmp/wparts; call 3 has all four and installs Warp.
-# A machine given back in between loses them: start again at 1. Calls 1 and 2 need no Warp.
+# per call, the working tree included, and bench/results is most of the tree (15 of 18 MB)
+# while no run reads it: move it out of the working tree for the calls (and back after), so
+# call 1 carries the MuJoCo wheels with two Warp parts and call 2 the other two. Call 1
+# installs the wheels into /tmp/site, every call keeps the Warp parts it carries in
+# /tmp/wparts, and call 2 has all four and installs Warp. A machine given back in between
+# loses them: start again at 1. Call 1 needs no Warp.
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -31,35 +34,35 @@ candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm
 # 1: training wall time (target: <= 20 s with compilation) and Table 3 on MJX-JAX at
 #    the evaluation's earlier defaults, the "before" of the wall-time table; then, if time is
 #    left, MJX-JAX with all 6,000 worlds in one call and the culled caster (an "after" on
-#    JAX alone, should call 3 never start).
-#    Between them, the training once more with XLA's while loops recorded as CUDA graphs
+#    JAX alone, should call 2 never start).
+#    The training runs cold and then with the compilation cache warm; between them and the
+#    evaluation, once more with XLA's while loops recorded as CUDA graphs
 #    (its 60,000 steps of ~240 us are kernel launches more than arithmetic: docs/benchmarks.md).
 train_1=(
-  "train_paper_draw50=train.py:--config=configs/paper.py --config.steps_per_draw=50"
   "train_paper=train.py:--config=configs/paper.py"
-  "train_paper_draw50_warm=train.py:--config=configs/paper.py --config.steps_per_draw=50"
+  "train_paper_warm=train.py:--config=configs/paper.py"
 )
 graphs_flags="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
 runs_1=(
   "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
   "eval_paper_jax_fast=eval.py:$paper $fast --config.env.physics_impl=jax"
 )
-# 2: the variant selection on the validation scenes (seed 101); the held-out run (seed 202)
-#    follows in the same call with the winner scripts/select_variant.py names.
+# 2: Table 3 on MJX-Warp: the same config cold, then all 6,000 worlds in one call with the
+#    culled caster, cold and warm (JAX's persistent compilation cache); then the physics
+#    bench in what is left of the call.
 runs_2=(
+  "eval_paper_warp_cold=eval.py:$paper"
+  "eval_paper_fast_cold=eval.py:$paper $fast"
+  "eval_paper_fast_warm=eval.py:$paper $fast"
+)
+# 3: the variant selection on the validation scenes (seed 101); the held-out run (seed 202)
+#    follows in the same call with the winner scripts/select_variant.py names.
+runs_3=(
   "select_seed101=eval.py:$paper --config.seed=101 $candidates --config.worlds_per_device=5000 --config.env.ray_chunks=40 --config.env.camera_caster=culled --config.figure_scenes=0"
 )
 heldout() {  # the held-out run of idt against the chosen variant $1
   echo "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$1\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
 }
-# 3: Table 3 on MJX-Warp: the same config cold, then all 6,000 worlds in one call with the
-#    culled caster, cold and warm (JAX's persistent compilation cache); then the physics
-#    bench in what is left of the call.
-runs_3=(
-  "eval_paper_warp_cold=eval.py:$paper"
-  "eval_paper_fast_cold=eval.py:$paper $fast"
-  "eval_paper_fast_warm=eval.py:$paper $fast"
-)
 # 4: the sensing curves' levels not yet measured (bench/results/2026-12-24_h200_eval_sensing
 #    has disparity noise 0-0.12 px and mask growth -2 and -1 px): 4 levels x 500 scenes x 6
 #    cells, one compilation; a stopped run keeps its finished levels.
@@ -80,7 +83,7 @@ runs_6=(
 )
 # 7: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
 #    262,144 executed attempts, then the training): the generation rate against the target
-#    of 1M attempts in 10 minutes, and a first trained ggcnn. After call 3 (Warp installed).
+#    of 1M attempts in 10 minutes, and a first trained ggcnn. After call 2 (Warp installed).
 runs_7=(
   "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
 )
@@ -98,12 +101,12 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
 
 case "$stage" in
   check)
-    all=("${train_1[@]}" "${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "$(heldout idt_plus)")
+    all=("${train_1[@]}" "${runs_1[@]}" "${runs_3[@]}" "${runs_2[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}" || exit 1
     # What each call carries must fit a call's 64 MiB beside the working tree (with 2 MiB
     # to spare: a call of 66.9 MB was refused).
     tree=$(git ls-files -z --cached --others --exclude-standard | xargs -0 du -cb 2>/dev/null | tail -n 1 | cut -f1)
-    for carry in ".whl .wp1" ".wp2 .wp3" ".wp4"; do
+    for carry in ".whl .wp1 .wp2" ".wp3 .wp4"; do
       set -- $carry
       if ! ls -d "$@" > /dev/null 2>&1; then echo "carry $carry: not built here"; continue; fi
       size=$(du -cb "$@" | tail -n 1 | cut -f1)
@@ -128,14 +131,6 @@ case "$stage" in
     ;;
   2)
     stash_warp_parts
-    t0=$(date +%s)
-    queue "${runs_2[@]}"
-    winner=$(python scripts/select_variant.py /tmp/run_evals/select_seed101 | tee /dev/stderr | tail -n 1) || exit 1
-    deadline=$((deadline - $(date +%s) + t0))
-    queue "$(heldout "$winner")"
-    ;;
-  3)
-    stash_warp_parts
     want=$(cat /tmp/wparts/warp.sha256 2>/dev/null)
     got=$(cat /tmp/wparts/part* | sha256sum | cut -d' ' -f1)
     [ -n "$want" ] && [ "$want" = "$got" ] || { echo "Warp parts incomplete or corrupt in /tmp/wparts: $(ls /tmp/wparts | tr '\n' ' ')" >&2; exit 1; }
@@ -143,12 +138,19 @@ case "$stage" in
     python -c "from envs import clutter; assert clutter.warp_available(), 'no MJX-Warp'; print('MJX-Warp available')" || exit 1
     rm -rf ~/.cache/idt_jax
     t0=$(date +%s) && total=$deadline && deadline=$((total - 150))
-    queue "${runs_3[@]}"
+    queue "${runs_2[@]}"
     # The physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo
     # in the same run), with both casters, in what is left of the call.
     timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
       --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
       | grep -v "it/s\]" | tail -12
+    ;;
+  3)
+    t0=$(date +%s)
+    queue "${runs_3[@]}"
+    winner=$(python scripts/select_variant.py /tmp/run_evals/select_seed101 | tee /dev/stderr | tail -n 1) || exit 1
+    deadline=$((deadline - $(date +%s) + t0))
+    queue "$(heldout "$winner")"
     ;;
   4)
     queue "${runs_4[@]}"
