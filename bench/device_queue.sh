@@ -8,7 +8,7 @@
 #   bash bench/device_queue.sh 1          # on the device; carry .whl, .wp1 and .wp2
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
 #                                         # (MJX-Warp is complete from here)
-#   bash bench/device_queue.sh 3 ... 7    # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 3 ... 8    # more calls on the same machine; carry nothing
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
 # mujoco-mjx==4.2.0 glfw trimesh websockets ml-collections==1.1.0" (.whl; no PyOpenGL: no call renders), and
@@ -22,7 +22,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1|2|3|4|5|6|7}
+stage=${1:?usage: device_queue.sh check|1|2|...|8}
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
@@ -31,60 +31,58 @@ paper="--config=configs/eval_paper.py"
 fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.camera_caster=culled"
 candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
-# 1: training wall time (target: <= 20 s with compilation) and Table 3 on MJX-JAX at
-#    the evaluation's earlier defaults, the "before" of the wall-time table; then, if time is
-#    left, MJX-JAX with all 6,000 worlds in one call and the culled caster (an "after" on
-#    JAX alone, should call 2 never start).
-#    The training runs cold and then with the compilation cache warm; between them and the
-#    evaluation, once more with XLA's while loops recorded as CUDA graphs
+# 1: training wall time (target: <= 20 s with compilation), cold and then with the
+#    compilation cache warm, and once more with XLA's while loops recorded as CUDA graphs
 #    (its 60,000 steps of ~240 us are kernel launches more than arithmetic: docs/benchmarks.md).
+#    A short call: it is there to carry the MuJoCo wheels and half of Warp.
 train_1=(
   "train_paper=train.py:--config=configs/paper.py"
   "train_paper_warm=train.py:--config=configs/paper.py"
 )
 graphs_flags="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
-runs_1=(
-  "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
-  "eval_paper_jax_fast=eval.py:$paper $fast --config.env.physics_impl=jax"
-)
-# 2: Table 3 on MJX-Warp: the same config cold, then all 6,000 worlds in one call with the
-#    culled caster, cold and warm (JAX's persistent compilation cache); then the physics
-#    bench in what is left of the call.
+# 2: the wall-time table's two columns in one call on one machine: Table 3 on MJX-Warp with
+#    all 6,000 worlds in one call and the culled caster, cold and then warm (JAX's persistent
+#    compilation cache), and the "before", MJX-JAX at the evaluation's earlier settings.
 runs_2=(
-  "eval_paper_warp_cold=eval.py:$paper"
   "eval_paper_fast_cold=eval.py:$paper $fast"
   "eval_paper_fast_warm=eval.py:$paper $fast"
+  "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
 )
-# 3: the variant selection on the validation scenes (seed 101); the held-out run (seed 202)
-#    follows in the same call with the winner scripts/select_variant.py names.
+# 3: the physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo in
+#    the same run) with both casters; Table 3 on MJX-Warp at the config's own settings.
 runs_3=(
+  "eval_paper_warp=eval.py:$paper"
+)
+# 4: the variant selection on the validation scenes (seed 101); the held-out run (seed 202)
+#    follows in the same call with the winner scripts/select_variant.py names.
+runs_4=(
   "select_seed101=eval.py:$paper --config.seed=101 $candidates --config.worlds_per_device=5000 --config.env.ray_chunks=40 --config.env.camera_caster=culled --config.figure_scenes=0"
 )
 heldout() {  # the held-out run of idt against the chosen variant $1
   echo "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$1\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
 }
-# 4: the sensing curves' levels not yet measured (bench/results/2026-12-24_h200_eval_sensing
+# 5: the sensing curves' levels not yet measured (bench/results/2026-12-24_h200_eval_sensing
 #    has disparity noise 0-0.12 px and mask growth -2 and -1 px): 4 levels x 500 scenes x 6
 #    cells, one compilation; a stopped run keeps its finished levels.
-runs_4=(
+runs_5=(
   "sensing_rest=eval.py:--config=configs/eval_sensing.py:noise=0.2,grow=0,grow=1,grow=2 $fast --config.figure_scenes=0"
 )
-# 5: the noise-robust top reading (planner_top_reading=median3_min) at the two noise levels
+# 6: the noise-robust top reading (planner_top_reading=median3_min) at the two noise levels
 #    where the minimum's bias cost most (docs/results.md, Sensing), then Table 3 through the
 #    D435 model.
-runs_5=(
+runs_6=(
   "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 $fast --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
   "eval_paper_realsense=eval.py:--config=configs/eval_paper_realsense.py $fast"
 )
-# 6: clutter removal at the three densities, the other two segmentation axes.
-runs_6=(
+# 7: clutter removal at the three densities, the other two segmentation axes.
+runs_7=(
   "eval_clear=eval.py:--config=configs/eval_clear.py:presets --config.env.camera_caster=culled"
   "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss $fast --config.figure_scenes=0"
 )
-# 7: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
+# 8: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
 #    262,144 executed attempts, then the training): the generation rate against the target
 #    of 1M attempts in 10 minutes, and a first trained ggcnn. After call 2 (Warp installed).
-runs_7=(
+runs_8=(
   "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
 )
 
@@ -101,7 +99,7 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
 
 case "$stage" in
   check)
-    all=("${train_1[@]}" "${runs_1[@]}" "${runs_3[@]}" "${runs_2[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "$(heldout idt_plus)")
+    all=("${train_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}" || exit 1
     # What each call carries must fit a call's 64 MiB beside the working tree (with 2 MiB
     # to spare: a call of 66.9 MB was refused).
@@ -120,14 +118,11 @@ case "$stage" in
     stash_warp_parts
     nvidia-smi --query-gpu=name,memory.used,utilization.gpu --format=csv,noheader
     rm -rf ~/.cache/idt_jax
-    t0=$(date +%s)
     queue "${train_1[@]}"
     t1=$(date +%s)
     XLA_FLAGS="$graphs_flags" timeout 150 python train.py --config=configs/paper.py --config.workdir=/tmp/train_paper_graphs 2>&1 \
       | tr '\r' '\n' | grep -E "^trained|^wall time|^process|^exhaustive|Error" | tail -6
     echo "== train_paper_graphs (XLA_FLAGS=$graphs_flags): wall $(($(date +%s) - t1)) s"
-    deadline=$((deadline - $(date +%s) + t0))
-    queue "${runs_1[@]}"
     ;;
   2)
     stash_warp_parts
@@ -137,35 +132,29 @@ case "$stage" in
     cat /tmp/wparts/part* | xz -dc | tar x -C /tmp/site || exit 1
     python -c "from envs import clutter; assert clutter.warp_available(), 'no MJX-Warp'; print('MJX-Warp available')" || exit 1
     rm -rf ~/.cache/idt_jax
-    t0=$(date +%s) && total=$deadline && deadline=$((total - 150))
     queue "${runs_2[@]}"
-    # The physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo
-    # in the same run), with both casters, in what is left of the call.
-    timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
-      --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
-      | grep -v "it/s\]" | tail -12
     ;;
   3)
     t0=$(date +%s)
+    timeout 200 python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
+      --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
+      | grep -v "it/s\]" | tail -12
+    deadline=$((deadline - $(date +%s) + t0))
     queue "${runs_3[@]}"
+    ;;
+  4)
+    t0=$(date +%s)
+    queue "${runs_4[@]}"
     winner=$(python scripts/select_variant.py /tmp/run_evals/select_seed101 | tee /dev/stderr | tail -n 1) || exit 1
     deadline=$((deadline - $(date +%s) + t0))
     queue "$(heldout "$winner")"
     ;;
-  4)
-    queue "${runs_4[@]}"
-    ;;
-  5)
-    queue "${runs_5[@]}"
-    ;;
-  6)
-    queue "${runs_6[@]}"
-    ;;
-  7)
-    queue "${runs_7[@]}"
+  5 | 6 | 7 | 8)
+    runs="runs_${stage}[@]"
+    queue "${!runs}"
     ;;
   *)
-    echo "usage: device_queue.sh check|1|2|3|4|5|6|7" >&2
+    echo "usage: device_queue.sh check|1|2|...|8" >&2
     exit 2
     ;;
 esac
