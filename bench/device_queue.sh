@@ -48,8 +48,9 @@ runs_2=(
   "eval_paper_fast_warm=eval.py:$paper $fast"
   "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
 )
-# 3: the physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo in
-#    the same run) with both casters; Table 3 on MJX-Warp at the config's own settings.
+# 3: Table 3 on MJX-Warp at the config's own settings (or call 2's "before" if its deadline
+#    stopped it), then the physics bench (targets: >= 10,000 attempts/s at 8,192 worlds,
+#    >= 10x C MuJoCo in the same run) with both casters in what is left.
 runs_3=(
   "eval_paper_warp=eval.py:$paper"
 )
@@ -135,12 +136,12 @@ case "$stage" in
     queue "${runs_2[@]}"
     ;;
   3)
-    t0=$(date +%s)
-    timeout 200 python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
+    # The "before" first where call 2's deadline stopped it; then the physics bench.
+    t0=$(date +%s) && total=$deadline && deadline=$((total - 170))
+    if [ -f /tmp/run_evals/eval_paper_jax/summary.json ]; then queue "${runs_3[@]}"; else queue "${runs_2[2]}"; fi
+    timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
       --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
       | grep -v "it/s\]" | tail -12
-    deadline=$((deadline - $(date +%s) + t0))
-    queue "${runs_3[@]}"
     ;;
   4)
     t0=$(date +%s)
