@@ -32,11 +32,13 @@ fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.ca
 candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
 # 1: training wall time (target: <= 20 s with compilation), cold (the warm cache's run is
-#    kept: 2026-12-24_h200_train_paper_wall), and cold with XLA's while loops recorded as CUDA graphs
+#    kept: 2026-12-24_h200_train_paper_wall), with ten steps per loop iteration
+#    (scan_unroll), and with XLA's while loops recorded as CUDA graphs
 #    (its 60,000 steps of ~240 us are kernel launches more than arithmetic: docs/benchmarks.md).
 #    A short call: it is there to carry the MuJoCo wheels and half of Warp.
 train_1=(
   "train_paper=train.py:--config=configs/paper.py"
+  "train_paper_unroll10=train.py:--config=configs/paper.py --config.scan_unroll=10"
 )
 graphs_flags="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
 # 2: the wall-time table's two columns in one call on one machine: Table 3 on MJX-Warp with

@@ -62,6 +62,12 @@ def default_config() -> ml_collections.ConfigDict:
     # batch still comes from fold_in(data_key, step)); a larger value trades device memory
     # (steps_per_draw x batch_size x 10 KB of IAF17 tiles) for fewer, larger generator calls.
     c.steps_per_draw = 1
+    # Draws (of steps_per_draw steps each) written out in each iteration of the compiled
+    # loop over them (``lax.scan(unroll=...)``): the same arithmetic in fewer iterations. On
+    # a GPU every iteration costs a loop-condition check besides one step's launches of its
+    # small kernels, and a step at the paper's sizes (~240 us) is launch-bound
+    # (docs/benchmarks.md); a larger value costs compile time.
+    c.scan_unroll = 1
     c.seed = 0
     c.workdir = "workdirs/paper"
     c.resume = False
@@ -144,6 +150,7 @@ def validate_config(c: ml_collections.ConfigDict) -> None:
         "steps_per_draw",
         f"must be an integer >= 1 dividing log_every={c.log_every}",
     )
+    need(isinstance(c.get("scan_unroll", 1), int) and c.get("scan_unroll", 1) >= 1, "scan_unroll", "must be an integer >= 1")
     need(isinstance(c.heldout_samples, int) and c.heldout_samples >= 1, "heldout_samples", "must be >= 1")
     extra_gen = set(c.generator.keys()) - set(default_config().generator.keys())
     if extra_gen:
@@ -222,6 +229,7 @@ def make_train_chunk(c):
     tx = make_optimizer(c)
     gen_cfg = generator_config(c)
     batch, n_steps, head, per_draw = c.batch_size, c.log_every, c.model.head, c.steps_per_draw
+    unroll = int(c.get("scan_unroll", 1))
 
     def learn(state: TrainState, data):
         tiles, labels = data
@@ -243,7 +251,7 @@ def make_train_chunk(c):
     @jax.jit
     def chunk(state, data_key):
         state, metrics = jax.lax.scan(lambda s, _: steps_of_one_draw(s, data_key), state, None,
-                                      length=n_steps // per_draw)
+                                      length=n_steps // per_draw, unroll=unroll)
         return state, jax.tree.map(lambda m: m.reshape(n_steps), metrics)
 
     return chunk

@@ -81,6 +81,24 @@ def test_batches_drawn_for_several_steps_are_the_per_step_batches():
         chex.assert_trees_all_equal((drawn[0][i], drawn[1][i]), alone)
 
 
+def test_unrolled_loop_trains_the_same_steps():
+    """config.scan_unroll writes loop iterations out, it does not change them: the same
+    per-step metrics and parameters as the rolled loop, also where the unroll does not divide
+    the draws (4 of 6) and with several steps per draw."""
+    key, data_key = jax.random.PRNGKey(0), jax.random.PRNGKey(1)
+    results = {}
+    for unroll, per_draw in ((1, 1), (4, 1), (2, 2)):
+        c = tiny_config("/unused", log_every=6, steps_per_epoch=6, scan_unroll=unroll, steps_per_draw=per_draw)
+        training.validate_config(c)
+        state, metrics = training.make_train_chunk(c)(training.init_state(c, key), data_key)
+        results[unroll, per_draw] = (state.model.params, metrics, int(state.step))
+    ref_params, ref_metrics, ref_step = results[1, 1]
+    for params, metrics, step in results.values():
+        assert step == ref_step == 6
+        chex.assert_trees_all_close(metrics, ref_metrics, rtol=1e-5, atol=1e-6)
+        chex.assert_trees_all_close(params, ref_params, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.slow
 def test_nan_loss_stops_training(tmp_path):
     c = tiny_config(tmp_path, optimizer="sgd", learning_rate=1e12, lr_schedule="constant")
@@ -112,6 +130,8 @@ def test_corrupt_training_checkpoint(tmp_path):
         ("lr_schedule", "linear", "lr_schedule"),
         ("steps_per_draw", 2, "steps_per_draw"),  # does not divide log_every=3
         ("steps_per_draw", 0, "steps_per_draw"),
+        ("scan_unroll", 0, "scan_unroll"),
+        ("scan_unroll", -1, "scan_unroll"),
     ],
 )
 def test_impossible_values_name_the_field(tmp_path, field, value, match):
