@@ -6,6 +6,9 @@
 #
 #   bash bench/device_queue.sh check      # here, before any call: every run's flags and config parse
 #   bash bench/device_queue.sh 1          # on the device; carry .whl, .wp1 and .wp2
+#   bash bench/device_queue.sh 1 RUN...   # a day with time for one call only: these runs
+#                                         # (queue names or NAME=SCRIPT:FLAGS specs; no Warp),
+#                                         # then call 1's training in what is left
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
 #                                         # (MJX-Warp is complete from here)
 #   bash bench/device_queue.sh 3 ... 8    # more calls on the same machine; carry nothing
@@ -22,7 +25,8 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1|2|...|8}
+stage=${1:?usage: device_queue.sh check|1 [NAME...]|2|...|8}
+shift
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
@@ -99,10 +103,23 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
   return 0
 }
 
+named_runs() {  # run specs, one per line: a queue run's name gives its spec, a spec itself
+  local name spec
+  for name in "$@"; do
+    case "$name" in *=*) echo "$name"; continue ;; esac
+    for spec in "${train_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}"; do
+      [ "${spec%%=*}" = "$name" ] && { echo "$spec"; continue 2; }
+    done
+    echo "device_queue: no run named $name" >&2
+    return 1
+  done
+}
+
 case "$stage" in
   check)
     all=("${train_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}" || exit 1
+    [ "$(named_runs eval_paper_realsense | cut -d= -f1)" = eval_paper_realsense ] || exit 1
     # What each call carries must fit a call's 64 MiB beside the working tree (with 2 MiB
     # to spare: a call of 66.9 MB was refused).
     tree=$(git ls-files -z --cached --others --exclude-standard | xargs -0 du -cb 2>/dev/null | tail -n 1 | cut -f1)
@@ -120,6 +137,13 @@ case "$stage" in
     stash_warp_parts
     nvidia-smi --query-gpu=name,memory.used,utilization.gpu --format=csv,noheader
     rm -rf ~/.cache/idt_jax
+    if [ $# -gt 0 ]; then
+      specs=$(named_runs "$@") || exit 1
+      mapfile -t first <<< "$specs"
+      t0=$(date +%s) && total=$deadline && deadline=$((total - 110))  # ~110 s: the three trainings
+      queue "${first[@]}"
+      deadline=$((total - $(date +%s) + t0))
+    fi
     queue "${train_1[@]}"
     t1=$(date +%s)
     XLA_FLAGS="$graphs_flags" timeout 150 python train.py --config=configs/paper.py --config.workdir=/tmp/train_paper_graphs 2>&1 \
@@ -156,7 +180,7 @@ case "$stage" in
     queue "${!runs}"
     ;;
   *)
-    echo "usage: device_queue.sh check|1|2|...|8" >&2
+    echo "usage: device_queue.sh check|1 [NAME...]|2|...|8" >&2
     exit 2
     ;;
 esac
