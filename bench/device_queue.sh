@@ -140,7 +140,7 @@ case "$stage" in
     if [ $# -gt 0 ]; then
       specs=$(named_runs "$@") || exit 1
       mapfile -t first <<< "$specs"
-      t0=$(date +%s) && total=$deadline && deadline=$((total - 110))  # ~110 s: the three trainings
+      t0=$(date +%s) && total=$deadline && deadline=$((total - 80))  # ~80 s: two of the trainings
       queue "${first[@]}"
       deadline=$((total - $(date +%s) + t0))
     fi
