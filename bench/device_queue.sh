@@ -6,9 +6,8 @@
 #
 #   bash bench/device_queue.sh check      # here, before any call: every run's flags and config parse
 #   bash bench/device_queue.sh 1          # on the device; carry .whl, .wp1 and .wp2
-#   bash bench/device_queue.sh 1 RUN...   # a day with time for one call only: these runs
-#                                         # (queue names or NAME=SCRIPT:FLAGS specs; no Warp),
-#                                         # then call 1's training in what is left
+#   bash bench/device_queue.sh 1 RUN...   # call 1 with other runs instead of its own (queue
+#                                         # names or NAME=SCRIPT:FLAGS specs; no Warp)
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
 #                                         # (MJX-Warp is complete from here)
 #   bash bench/device_queue.sh 3 ... 8    # more calls on the same machine; carry nothing
@@ -35,16 +34,13 @@ paper="--config=configs/eval_paper.py"
 fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.camera_caster=culled"
 candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
-# 1: training wall time (target: <= 20 s with compilation), cold (the warm cache's run is
-#    kept: 2026-12-24_h200_train_paper_wall), with ten steps per loop iteration
-#    (scan_unroll), and with XLA's while loops recorded as CUDA graphs
-#    (its 60,000 steps of ~240 us are kernel launches more than arithmetic: docs/benchmarks.md).
-#    A short call: it is there to carry the MuJoCo wheels and half of Warp.
-train_1=(
-  "train_paper=train.py:--config=configs/paper.py"
-  "train_paper_unroll10=train.py:--config=configs/paper.py --config.scan_unroll=10"
+# 1: Table 3 through the D435 depth model on MJX-JAX (no Warp yet), 3,000 worlds per call
+#    (the sensing runs' proven size on JAX; 6,000 were never tried there). The training's
+#    wall time is measured (2026-12-24_h100_train_unroll_graphs: neither an unrolled loop nor
+#    CUDA-graph while loops cut its 15 s).
+runs_1=(
+  "eval_paper_realsense=eval.py:--config=configs/eval_paper_realsense.py --config.worlds_per_device=3000 --config.env.ray_chunks=24 --config.env.camera_caster=culled"
 )
-graphs_flags="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
 # 2: the wall-time table's two columns in one call on one machine: Table 3 on MJX-Warp with
 #    all 6,000 worlds in one call and the culled caster, cold and then warm (JAX's persistent
 #    compilation cache), and the "before", MJX-JAX at the evaluation's earlier settings.
@@ -78,7 +74,6 @@ runs_5=(
 #    D435 model.
 runs_6=(
   "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 $fast --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
-  "eval_paper_realsense=eval.py:--config=configs/eval_paper_realsense.py $fast"
 )
 # 7: clutter removal at the three densities, the other two segmentation axes.
 runs_7=(
@@ -107,7 +102,7 @@ named_runs() {  # run specs, one per line: a queue run's name gives its spec, a 
   local name spec
   for name in "$@"; do
     case "$name" in *=*) echo "$name"; continue ;; esac
-    for spec in "${train_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}"; do
+    for spec in "${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}"; do
       [ "${spec%%=*}" = "$name" ] && { echo "$spec"; continue 2; }
     done
     echo "device_queue: no run named $name" >&2
@@ -117,12 +112,16 @@ named_runs() {  # run specs, one per line: a queue run's name gives its spec, a 
 
 case "$stage" in
   check)
-    all=("${train_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}" "$(heldout idt_plus)")
+    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}" "$(heldout idt_plus)")
     python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}" || exit 1
     [ "$(named_runs eval_paper_realsense | cut -d= -f1)" = eval_paper_realsense ] || exit 1
     # What each call carries must fit a call's 64 MiB beside the working tree (with 2 MiB
     # to spare: a call of 66.9 MB was refused).
-    tree=$(git ls-files -z --cached --others --exclude-standard | xargs -0 du -cb 2>/dev/null | tail -n 1 | cut -f1)
+    # The calls' tree is the working tree without bench/results (the header says why).
+    tree=$(git ls-files -z --cached --others --exclude-standard | grep -zv '^bench/results/' | xargs -0 du -cb 2>/dev/null | tail -n 1 | cut -f1)
+    if [ -d bench/results ]; then
+      echo "bench/results is in the working tree: move it out for the calls (mv bench/results /some/where; back after)"
+    fi
     for carry in ".whl .wp1 .wp2" ".wp3 .wp4"; do
       set -- $carry
       if ! ls -d "$@" > /dev/null 2>&1; then echo "carry $carry: not built here"; continue; fi
@@ -139,16 +138,9 @@ case "$stage" in
     rm -rf ~/.cache/idt_jax
     if [ $# -gt 0 ]; then
       specs=$(named_runs "$@") || exit 1
-      mapfile -t first <<< "$specs"
-      t0=$(date +%s) && total=$deadline && deadline=$((total - 80))  # ~80 s: two of the trainings
-      queue "${first[@]}"
-      deadline=$((total - $(date +%s) + t0))
+      mapfile -t runs_1 <<< "$specs"
     fi
-    queue "${train_1[@]}"
-    t1=$(date +%s)
-    XLA_FLAGS="$graphs_flags" timeout 150 python train.py --config=configs/paper.py --config.workdir=/tmp/train_paper_graphs 2>&1 \
-      | tr '\r' '\n' | grep -E "^trained|^wall time|^process|^exhaustive|Error" | tail -6
-    echo "== train_paper_graphs (XLA_FLAGS=$graphs_flags): wall $(($(date +%s) - t1)) s"
+    queue "${runs_1[@]}"
     ;;
   2)
     stash_warp_parts

@@ -63,10 +63,9 @@ def default_config() -> ml_collections.ConfigDict:
     # (steps_per_draw x batch_size x 10 KB of IAF17 tiles) for fewer, larger generator calls.
     c.steps_per_draw = 1
     # Draws (of steps_per_draw steps each) written out in each iteration of the compiled
-    # loop over them (``lax.scan(unroll=...)``): the same arithmetic in fewer iterations. On
-    # a GPU every iteration costs a loop-condition check besides one step's launches of its
-    # small kernels, and a step at the paper's sizes (~240 us) is launch-bound
-    # (docs/benchmarks.md); a larger value costs compile time.
+    # loop over them (``lax.scan(unroll=...)``): the same arithmetic in fewer iterations,
+    # each of which costs a loop-condition check on a GPU. Measured on an H100 at 10: 4%
+    # faster training for 22 s more compilation (docs/benchmarks.md), so 1.
     c.scan_unroll = 1
     c.seed = 0
     c.workdir = "workdirs/paper"
