@@ -70,8 +70,7 @@ runs_5=(
   "sensing_rest=eval.py:--config=configs/eval_sensing.py:noise=0.2,grow=0,grow=1,grow=2 $fast --config.figure_scenes=0"
 )
 # 6: the noise-robust top reading (planner_top_reading=median3_min) at the two noise levels
-#    where the minimum's bias cost most (docs/results.md, Sensing), then Table 3 through the
-#    D435 model.
+#    where the minimum's bias cost most (docs/results.md, Sensing).
 runs_6=(
   "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 $fast --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
 )
