@@ -24,7 +24,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1 [NAME...]|2|...|8}
+stage=${1:?usage: device_queue.sh check|1 [RUN...]|2|...|8}
 shift
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
@@ -171,7 +171,7 @@ case "$stage" in
     queue "${!runs}"
     ;;
   *)
-    echo "usage: device_queue.sh check|1 [NAME...]|2|...|8" >&2
+    echo "usage: device_queue.sh check|1 [RUN...]|2|...|8" >&2
     exit 2
     ;;
 esac
