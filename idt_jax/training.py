@@ -149,7 +149,7 @@ def validate_config(c: ml_collections.ConfigDict) -> None:
         "steps_per_draw",
         f"must be an integer >= 1 dividing log_every={c.log_every}",
     )
-    need(isinstance(c.get("scan_unroll", 1), int) and c.get("scan_unroll", 1) >= 1, "scan_unroll", "must be an integer >= 1")
+    need(isinstance(c.scan_unroll, int) and c.scan_unroll >= 1, "scan_unroll", "must be an integer >= 1")
     need(isinstance(c.heldout_samples, int) and c.heldout_samples >= 1, "heldout_samples", "must be >= 1")
     extra_gen = set(c.generator.keys()) - set(default_config().generator.keys())
     if extra_gen:
@@ -228,7 +228,6 @@ def make_train_chunk(c):
     tx = make_optimizer(c)
     gen_cfg = generator_config(c)
     batch, n_steps, head, per_draw = c.batch_size, c.log_every, c.model.head, c.steps_per_draw
-    unroll = int(c.get("scan_unroll", 1))
 
     def learn(state: TrainState, data):
         tiles, labels = data
@@ -250,7 +249,7 @@ def make_train_chunk(c):
     @jax.jit
     def chunk(state, data_key):
         state, metrics = jax.lax.scan(lambda s, _: steps_of_one_draw(s, data_key), state, None,
-                                      length=n_steps // per_draw, unroll=unroll)
+                                      length=n_steps // per_draw, unroll=c.scan_unroll)
         return state, jax.tree.map(lambda m: m.reshape(n_steps), metrics)
 
     return chunk
