@@ -97,11 +97,13 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
   return 0
 }
 
+queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}")  # every call's runs (the held-out run's spec is made in call 4)
+
 named_runs() {  # run specs, one per line: a queue run's name gives its spec, a spec itself
   local name spec
   for name in "$@"; do
     case "$name" in *=*) echo "$name"; continue ;; esac
-    for spec in "${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}"; do
+    for spec in "${queued[@]}"; do
       [ "${spec%%=*}" = "$name" ] && { echo "$spec"; continue 2; }
     done
     echo "device_queue: no run named $name" >&2
@@ -111,9 +113,10 @@ named_runs() {  # run specs, one per line: a queue run's name gives its spec, a 
 
 case "$stage" in
   check)
-    all=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}" "$(heldout idt_plus)")
-    python scripts/run_evals.py --out /tmp/device_queue_check --check "${all[@]}" || exit 1
-    [ "$(named_runs eval_paper_realsense | cut -d= -f1)" = eval_paper_realsense ] || exit 1
+    python scripts/run_evals.py --out /tmp/device_queue_check --check "${queued[@]}" "$(heldout idt_plus)" || exit 1
+    for spec in "${queued[@]}"; do  # each is found by its name (call 1's RUN..., call 3)
+      [ "$(named_runs "${spec%%=*}")" = "$spec" ] || { echo "device_queue: named_runs does not find ${spec%%=*}" >&2; exit 1; }
+    done
     # What each call carries must fit a call's 64 MiB beside the working tree (with 2 MiB
     # to spare: a call of 66.9 MB was refused).
     # The calls' tree is the working tree without bench/results (the header says why).
@@ -154,7 +157,7 @@ case "$stage" in
   3)
     # The "before" first where call 2's deadline stopped it; then the physics bench.
     t0=$(date +%s) && total=$deadline && deadline=$((total - 170))
-    if [ -f /tmp/run_evals/eval_paper_jax/summary.json ]; then queue "${runs_3[@]}"; else queue "${runs_2[2]}"; fi
+    if [ -f /tmp/run_evals/eval_paper_jax/summary.json ]; then queue "${runs_3[@]}"; else queue "$(named_runs eval_paper_jax)"; fi
     timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
       --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
       | grep -v "it/s\]" | tail -12
