@@ -47,7 +47,7 @@ runs_1=(
 runs_2=(
   "eval_paper_fast_cold=eval.py:$paper $fast"
   "eval_paper_fast_warm=eval.py:$paper $fast"
-  "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax"
+  "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax --config.worlds_per_device=1000 --config.env.ray_chunks=8 --config.env.camera_caster=mjx"
 )
 # 3: Table 3 on MJX-Warp at the config's own settings (or call 2's "before" if its deadline
 #    stopped it), then the physics bench (targets: >= 10,000 attempts/s at 8,192 worlds,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import envs
-from envs import clutter, contact_check, objects, scene
+from envs import clutter, contact_check, mujoco_reference, objects, scene
 from envs import grasp_execution as ge
 from idt_jax import planner
 
@@ -206,6 +206,20 @@ def test_full_cycle_success_removes_the_object(cycle_results):
             assert clutter.ENV_REASONS[int(info.reason)] != "ok"
             assert int(seen_after) > 0 and bool(after.present[0])
     assert successes >= 2, [(env.object_names[int(s.slot_object[0])], clutter.ENV_REASONS[int(i.reason)]) for s, _, i, *_ in results]
+
+
+@pytest.mark.slow
+def test_c_mujoco_reference_ends_the_attempts_as_mjx_does(cycle_results):
+    """The same isolated-object attempts run again in C MuJoCo (envs.mujoco_reference, the
+    arbiter between MJX's implementations) from the same settled state: same reason, and the
+    lifted object as high to 5 mm."""
+    env, results = cycle_results
+    for state, grasp, info, *_ in results:
+        out = mujoco_reference.execute_in_mujoco(env, state, env.grasp_command(grasp), 0)
+        assert out.reason == clutter.ENV_REASONS[int(info.reason)], (env.object_names[int(state.slot_object[0])], out)
+        assert abs(out.lift_m - float(info.lift_m)) < 0.005, (out.lift_m, float(info.lift_m))
+    with pytest.raises(ValueError, match="0-based slot"):
+        mujoco_reference.execute_in_mujoco(env, state, env.grasp_command(grasp), 1)
 
 
 @pytest.mark.slow
