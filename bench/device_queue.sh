@@ -30,30 +30,28 @@ deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
 
-paper="--config=configs/eval_paper.py"
-fast="--config.worlds_per_device=6000 --config.env.ray_chunks=48 --config.env.camera_caster=culled"
+paper="--config=configs/eval_paper.py"  # all 6,000 worlds in one call, the culled caster
 candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
-# 1: Table 3 through the D435 depth model on MJX-JAX (no Warp yet), 3,000 worlds per call
-#    (the sensing runs' proven size on JAX; 6,000 were never tried there). The training's
-#    wall time is measured (2026-12-24_h100_train_unroll_graphs: neither an unrolled loop nor
-#    CUDA-graph while loops cut its 15 s).
+# 1: the wall-time table's "before" in full on this machine: MJX-JAX at the evaluation's
+#    earlier settings (1,000 worlds per call, the mjx caster; about 340 s on an H200). MJX-Warp
+#    is not installed yet in this call. (Table 3 through the D435 model on MJX-JAX is kept:
+#    2026-12-24_h200_eval_paper_realsense.)
 runs_1=(
-  "eval_paper_realsense=eval.py:--config=configs/eval_paper_realsense.py --config.worlds_per_device=3000 --config.env.ray_chunks=24 --config.env.camera_caster=culled"
-)
-# 2: the wall-time table's two columns in one call on one machine: Table 3 on MJX-Warp with
-#    all 6,000 worlds in one call and the culled caster, cold and then warm (JAX's persistent
-#    compilation cache), and the "before", MJX-JAX at the evaluation's earlier settings.
-runs_2=(
-  "eval_paper_fast_cold=eval.py:$paper $fast"
-  "eval_paper_fast_warm=eval.py:$paper $fast"
   "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax --config.worlds_per_device=1000 --config.env.ray_chunks=8 --config.env.camera_caster=mjx"
 )
-# 3: Table 3 on MJX-Warp at the config's own settings (or call 2's "before" if its deadline
-#    stopped it), then the physics bench (targets: >= 10,000 attempts/s at 8,192 worlds,
-#    >= 10x C MuJoCo in the same run) with both casters in what is left.
+# 2: the "after" on the same machine: Table 3 on MJX-Warp (the GPU default, the reference
+#    engine: docs/physics.md, "Which engine"), cold (Warp compiles its kernels) and warm.
+#    Kept from another machine: 170.3 s cold, 31.2 s warm (2026-12-24_h200_eval_paper_warp_wall).
+runs_2=(
+  "eval_paper_warp_cold=eval.py:$paper"
+  "eval_paper_warp_warm=eval.py:$paper"
+)
+# 3: Table 3 through the D435 model on the reference engine, then the physics bench (targets:
+#    >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo in the same run) with both
+#    casters in what is left.
 runs_3=(
-  "eval_paper_warp=eval.py:$paper"
+  "eval_paper_realsense_warp=eval.py:--config=configs/eval_paper_realsense.py"
 )
 # 4: the variant selection on the validation scenes (seed 101); the held-out run (seed 202)
 #    follows in the same call with the winner scripts/select_variant.py names.
@@ -63,21 +61,22 @@ runs_4=(
 heldout() {  # the held-out run of idt against the chosen variant $1
   echo "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$1\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
 }
-# 5: the sensing curves' levels not yet measured (bench/results/2026-12-24_h200_eval_sensing
-#    has disparity noise 0-0.12 px and mask growth -2 and -1 px): 4 levels x 500 scenes x 6
-#    cells, one compilation; a stopped run keeps its finished levels.
+# 5: the sensing curves on the reference engine, both axes whole (the kept levels,
+#    bench/results/2026-12-24_h200_eval_sensing, ran on MJX-JAX, whose can rows are its own:
+#    docs/physics.md, "Which engine"): 10 levels x 500 scenes x 6 cells, one compilation; a
+#    stopped run keeps its finished levels.
 runs_5=(
-  "sensing_rest=eval.py:--config=configs/eval_sensing.py:noise=0.2,grow=0,grow=1,grow=2 $fast --config.figure_scenes=0"
+  "sensing_warp=eval.py:--config=configs/eval_sensing.py:noise,grow --config.figure_scenes=0"
 )
 # 6: the noise-robust top reading (planner_top_reading=median3_min) at the two noise levels
 #    where the minimum's bias cost most (docs/results.md, Sensing).
 runs_6=(
-  "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 $fast --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
+  "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
 )
 # 7: clutter removal at the three densities, the other two segmentation axes.
 runs_7=(
   "eval_clear=eval.py:--config=configs/eval_clear.py:presets --config.env.camera_caster=culled"
-  "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss $fast --config.figure_scenes=0"
+  "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss --config.figure_scenes=0"
 )
 # 8: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
 #    262,144 executed attempts, then the training): the generation rate against the target
@@ -155,9 +154,9 @@ case "$stage" in
     queue "${runs_2[@]}"
     ;;
   3)
-    # The "before" first where call 2's deadline stopped it; then the physics bench.
+    # Its run first, then the physics bench in the 170 s left.
     t0=$(date +%s) && total=$deadline && deadline=$((total - 170))
-    if [ -f /tmp/run_evals/eval_paper_jax/summary.json ]; then queue "${runs_3[@]}"; else queue "$(named_runs eval_paper_jax)"; fi
+    queue "${runs_3[@]}"
     timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
       --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
       | grep -v "it/s\]" | tail -12
