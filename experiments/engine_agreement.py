@@ -76,7 +76,7 @@ def main():
     if warp_env is not None:
         run_warp = jax.jit(lambda s, g, slot: warp_env.execute_grasp(warp_env.restate(s), g, target_slot=slot)[1])
 
-    rows, tally = [], collections.Counter()
+    rows = []
     key = jax.random.PRNGKey(a.seed)
     for s in range(a.scenes * 4):
         if len(rows) == a.scenes:
@@ -87,18 +87,26 @@ def main():
         row = {"scene": s, "width_mm": round(1000 * float(grasp.width), 1), "depth_below_top_mm":
                round(1000 * float(grasp.depth - grasp.surface_depth), 1)}
         if "jax" in a.engines:
-            info = run_jax(state, grasp, slot)
-            row["jax"] = (clutter.ENV_REASONS[int(info.reason)], round(float(info.lift_m), 3))
+            row["jax"] = mjx_outcome(run_jax(state, grasp, slot))
         if "warp" in a.engines:
-            info = run_warp(state, grasp, slot)
-            row["warp"] = (clutter.ENV_REASONS[int(info.reason)], round(float(info.lift_m), 3))
+            row["warp"] = mjx_outcome(run_warp(state, grasp, slot))
         if "mujoco" in a.engines:
             out = mujoco_reference.execute_in_mujoco(env, state, command, int(slot) - 1)
             row["mujoco"] = (out.reason, round(out.lift_m, 3))
         rows.append(row)
-        tally[tuple(row[e][0] for e in a.engines)] += 1
         print(json.dumps(row), flush=True)
-    print(f"\n{a.object}, {a.num_objects} object(s), {a.method}: reasons ({', '.join(a.engines)}) over {len(rows)} attempts")
+    summarise(a, rows, f"{a.object}, {a.num_objects} object(s), {a.method}: {len(rows)} attempts")
+
+
+def mjx_outcome(info):
+    """(reason, lift in metres) of an MJX ``StepInfo``."""
+    return clutter.ENV_REASONS[int(info.reason)], round(float(info.lift_m), 3)
+
+
+def summarise(a, rows, heading):
+    """Prints how often each combination of the engines' reasons occurred; writes --json."""
+    tally = collections.Counter(tuple(row.get(e, ("-",))[0] for e in a.engines) for row in rows)
+    print(f"\n{heading}; reasons ({', '.join(a.engines)}):")
     for reasons, n in tally.most_common():
         print(f"  {' / '.join(reasons)}: {n}")
     if a.json:
@@ -166,7 +174,7 @@ def eval_scene_attempts(a):
         cc = data.contact[: data.ncon]
         return {"jax": jax_points, "mujoco": select(cc.geom1, cc.geom2, cc.dist, cc.pos)}
 
-    rows, tally = [], collections.Counter()
+    rows = []
     for spec in a.eval_scenes:
         exp, method, scene_index = spec.split(":")
         e, m = list(config.experiments).index(exp), list(config.methods).index(method)
@@ -175,25 +183,17 @@ def eval_scene_attempts(a):
         obj = env.object_names[int(state.slot_object[int(target) - 1])]
         row = {"scene": spec, "object": obj, "valid": bool(grasp.valid), "width_mm": round(1000 * float(grasp.width), 1)}
         if "jax" in a.engines:
-            info = run_jax(state, grasp, target)
-            row["jax"] = (clutter.ENV_REASONS[int(info.reason)], round(float(info.lift_m), 3))
+            row["jax"] = mjx_outcome(run_jax(state, grasp, target))
         if "warp" in a.engines:
-            info = run_warp(state, grasp, target)
-            row["warp"] = (clutter.ENV_REASONS[int(info.reason)], round(float(info.lift_m), 3))
+            row["warp"] = mjx_outcome(run_warp(state, grasp, target))
         if "mujoco" in a.engines and bool(grasp.valid):
             out = mujoco_reference.execute_in_mujoco(env, state, command, int(target) - 1, record=bool(a.contact_points))
             row["mujoco"] = (out.reason, round(out.lift_m, 3))
             for k in a.contact_points or ():
                 row[f"pad_points_at_step_{k}"] = pad_points(state, out.qpos_trace[k], int(target) - 1)
         rows.append(row)
-        tally[tuple(row.get(eng, ("-",))[0] for eng in a.engines)] += 1
         print(json.dumps(row), flush=True)
-    print(f"\nfirst attempts of {len(rows)} evaluation scenes: reasons ({', '.join(a.engines)})")
-    for reasons, k in tally.most_common():
-        print(f"  {' / '.join(reasons)}: {k}")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump({"args": vars(a), "rows": rows}, f, indent=1)
+    summarise(a, rows, f"first attempts of {len(rows)} evaluation scenes")
 
 
 if __name__ == "__main__":
