@@ -8,6 +8,8 @@ minute the first time (cached under ~/.cache/warp after that); here at -O0 inste
 Warp's -O2 for CPUs, which cut a cold run of this module from 83 to 69 s.
 """
 
+import types
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -17,7 +19,7 @@ import warp
 from mujoco import mjx
 
 import envs
-from envs import clutter, contacts, scene
+from envs import clutter, contacts, mujoco_reference, scene
 from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
@@ -92,6 +94,20 @@ def test_warp_attempt_outcomes_are_consistent(warp_run):
         else:
             assert bool(after.present[w, 0]) and int(seen_after[w]) > 0
     assert np.any(np.asarray(info.success)), [clutter.ENV_REASONS[int(r)] for r in np.asarray(info.reason)]
+
+
+def test_warp_attempts_end_as_in_c_mujoco(warp_run):
+    """C MuJoCo, the engine MJX-Warp ports (and the arbiter where MJX's implementations
+    differ: docs/physics.md, "Which engine"), runs each world's attempt again from the same
+    settled state (envs.mujoco_reference): the same reason, the target lifted as high to 1 cm."""
+    env, (state, _, _, grasp, _, info, _) = warp_run
+    for w in range(WORLDS):
+        world = types.SimpleNamespace(slot_object=np.asarray(state.slot_object)[w], data=types.SimpleNamespace(
+            **{f: np.asarray(getattr(state.data, f))[w] for f in env.STATE_FIELDS}))
+        command = env.grasp_command(jax.tree_util.tree_map(lambda x: x[w], grasp))
+        out = mujoco_reference.execute_in_mujoco(env, world, command, 0)
+        assert out.reason == clutter.ENV_REASONS[int(info.reason[w])], (w, out)
+        assert abs(out.lift_m - float(info.lift_m[w])) < 0.01, (w, out.lift_m, float(info.lift_m[w]))
 
 
 def test_steps_past_the_contact_pool_or_the_row_cap_are_counted():
