@@ -13,7 +13,7 @@ Prints one row per attempt (reason and lift per engine) and the agreement counts
     # the first attempts of evaluation scenes (experiment:method:scene of configs/eval_paper.py's
     # trials, seed --seed), redrawn and planned as the evaluation does:
     python experiments/engine_agreement.py --eval_scenes exp1:maf:8 exp2:idt:31
-    # and the pad-target contact points each engine's collision makes at C MuJoCo's poses:
+    # and the pad-target contact points MJX-JAX's and C MuJoCo's collisions make at C MuJoCo's poses:
     python experiments/engine_agreement.py --eval_scenes exp1:maf:32 --engines mujoco --contact_points 75 144
 """
 
@@ -30,7 +30,6 @@ import numpy as np
 
 import envs
 from envs import clutter
-from envs import grasp_execution as ge
 from envs import mujoco_reference, scene
 from idt_jax import policies
 
