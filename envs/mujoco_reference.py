@@ -63,6 +63,11 @@ def _touching(data, geom_body, pad, body):
     return bool(np.any(hit & (dist < 1e-3)))
 
 
+def _held(data, geom_body, pads, body):
+    """Both pads touch ``body`` (grasp_execution's ``held``)."""
+    return all(_touching(data, geom_body, pad, body) for pad in pads)
+
+
 def _deepest_gripper_contact(data, geom_body, gripper_geoms, depth):
     """-> (whether a gripper geom presses deeper than ``depth``, the body id of the deepest
     such contact's other geom, -1 when none)."""
@@ -113,7 +118,6 @@ def execute_in_mujoco(env, state, command, target: int, arm: ge.ArmModel | None 
     fingers = np.asarray(handles.finger_qpos)
     body = int(handles.object_body[target])
     qadr = int(handles.object_qpos[target])
-    pad_l, pad_r = handles.pad_geoms
 
     x, y, z, yaw = (float(v) for v in (command.x, command.y, command.z, command.yaw))
     half_open = float(np.clip(float(command.width) / 2, 0.0, gripper.STROKE_M / 2))
@@ -163,10 +167,10 @@ def execute_in_mujoco(env, state, command, target: int, arm: ge.ArmModel | None 
         if record:
             trace.append(data.qpos.copy())
         if k == k_closed:
-            held_after_close = _touching(data, geom_body, pad_l, body) and _touching(data, geom_body, pad_r, body)
+            held_after_close = _held(data, geom_body, handles.pad_geoms, body)
 
     lift = float(data.qpos[qadr + 2]) - target_z0
-    holding = _touching(data, geom_body, pad_l, body) and _touching(data, geom_body, pad_r, body)
+    holding = _held(data, geom_body, handles.pad_geoms, body)
     success = not blocked and holding and lift >= schedule.min_lift_m
     if blocked:
         reason = "blocked"

@@ -71,10 +71,7 @@ def main():
         grasp = policy(depth, jnp.where(seg == slot, seg, 0), key)
         return state, slot, has_target, grasp, env.grasp_command(grasp)
 
-    run_jax = jax.jit(lambda s, g, slot: env.execute_grasp(s, g, target_slot=slot)[1])
-    if warp_env is not None:
-        run_warp = jax.jit(lambda s, g, slot: warp_env.execute_grasp(warp_env.restate(s), g, target_slot=slot)[1])
-
+    outcomes = engine_runner(env, warp_env, a.engines)
     rows = []
     key = jax.random.PRNGKey(a.seed)
     for s in range(a.scenes * 4):
@@ -85,13 +82,7 @@ def main():
             continue
         row = {"scene": s, "width_mm": round(1000 * float(grasp.width), 1), "depth_below_top_mm":
                round(1000 * float(grasp.depth - grasp.surface_depth), 1)}
-        if "jax" in a.engines:
-            row["jax"] = mjx_outcome(run_jax(state, grasp, slot))
-        if "warp" in a.engines:
-            row["warp"] = mjx_outcome(run_warp(state, grasp, slot))
-        if "mujoco" in a.engines:
-            out = mujoco_reference.execute_in_mujoco(env, state, command, int(slot) - 1)
-            row["mujoco"] = (out.reason, round(out.lift_m, 3))
+        row.update(outcomes(state, grasp, command, slot)[0])
         rows.append(row)
         print(json.dumps(row), flush=True)
     summarise(a, rows, f"{a.object}, {a.num_objects} object(s), {a.method}: {len(rows)} attempts")
@@ -100,6 +91,29 @@ def main():
 def mjx_outcome(info):
     """(reason, lift in metres) of an MJX ``StepInfo``."""
     return clutter.ENV_REASONS[int(info.reason)], round(float(info.lift_m), 3)
+
+
+def engine_runner(env, warp_env, engines):
+    """-> ``outcomes(state, grasp, command, slot, record=False)`` -> ({engine: (reason, lift
+    m)}, C MuJoCo's ``ReferenceOutcome`` or None): the grasp executed from ``state`` (a scene
+    of the MJX-JAX ``env``) on each of ``engines``. ``slot`` is 1-based; C MuJoCo runs only
+    a valid grasp (MJX reports an invalid one as ``invalid_grasp`` without moving)."""
+    run_jax = jax.jit(lambda s, g, slot: env.execute_grasp(s, g, target_slot=slot)[1])
+    if warp_env is not None:
+        run_warp = jax.jit(lambda s, g, slot: warp_env.execute_grasp(warp_env.restate(s), g, target_slot=slot)[1])
+
+    def outcomes(state, grasp, command, slot, record=False):
+        row, reference = {}, None
+        if "jax" in engines:
+            row["jax"] = mjx_outcome(run_jax(state, grasp, slot))
+        if "warp" in engines:
+            row["warp"] = mjx_outcome(run_warp(state, grasp, slot))
+        if "mujoco" in engines and bool(grasp.valid):
+            reference = mujoco_reference.execute_in_mujoco(env, state, command, int(slot) - 1, record=record)
+            row["mujoco"] = (reference.reason, round(reference.lift_m, 3))
+        return row, reference
+
+    return outcomes
 
 
 def summarise(a, rows, heading):
@@ -145,9 +159,7 @@ def eval_scene_attempts(a):
         grasp = protocols._choose(chosen, method_index, depth, protocols._target_mask(env, seg_exact, seg, target), k_policy)
         return state, target, grasp, env.grasp_command(grasp)
 
-    run_jax = jax.jit(lambda s, g, slot: env.execute_grasp(s, g, target_slot=slot)[1])
-    if warp_env is not None:
-        run_warp = jax.jit(lambda s, g, slot: warp_env.execute_grasp(warp_env.restate(s), g, target_slot=slot)[1])
+    outcomes = engine_runner(env, warp_env, a.engines)
     at_pose = jax.jit(lambda s, q: scene.forward(env.world_model(s.slot_object), s.data.replace(qpos=q)))
 
     def pad_points(state, qpos, target):
@@ -181,15 +193,11 @@ def eval_scene_attempts(a):
         state, target, grasp, command = first_attempt_inputs(key, m, np.asarray(env.object_mask(exp)))
         obj = env.object_names[int(state.slot_object[int(target) - 1])]
         row = {"scene": spec, "object": obj, "valid": bool(grasp.valid), "width_mm": round(1000 * float(grasp.width), 1)}
-        if "jax" in a.engines:
-            row["jax"] = mjx_outcome(run_jax(state, grasp, target))
-        if "warp" in a.engines:
-            row["warp"] = mjx_outcome(run_warp(state, grasp, target))
-        if "mujoco" in a.engines and bool(grasp.valid):
-            out = mujoco_reference.execute_in_mujoco(env, state, command, int(target) - 1, record=bool(a.contact_points))
-            row["mujoco"] = (out.reason, round(out.lift_m, 3))
+        found, reference = outcomes(state, grasp, command, target, record=bool(a.contact_points))
+        row.update(found)
+        if reference is not None:
             for k in a.contact_points or ():
-                row[f"pad_points_at_step_{k}"] = pad_points(state, out.qpos_trace[k], int(target) - 1)
+                row[f"pad_points_at_step_{k}"] = pad_points(state, reference.qpos_trace[k], int(target) - 1)
         rows.append(row)
         print(json.dumps(row), flush=True)
     summarise(a, rows, f"first attempts of {len(rows)} evaluation scenes")
