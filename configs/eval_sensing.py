@@ -24,6 +24,7 @@ Scenes and seeds are ``eval_paper.py``'s (500 scenes per level: the same first 5
 
 from configs import eval_paper
 from envs import sensing
+from idt_jax import camera
 
 # Each axis: the model it enables and its levels (one sweep setting each).
 AXES = {
@@ -32,9 +33,24 @@ AXES = {
     "noise": ("depth_model", "subpixel", (0.0, 0.05, 0.08, 0.12, 0.2)),
     "grow": ("segmentation_model", "grow_px", (-2, -1, 0, 1, 2)),
     "merge": ("segmentation_model", "merge_prob", (0.0, 0.1, 0.25, 0.5, 1.0)),
-    # Objects under 400 pixels at 320 x 240 (about a 5 x 5 cm top from 0.6 m) are "small".
+    # Small objects (below SMALL_TOP_M, see small_object_area_px) missed with this probability.
     "miss": ("segmentation_model", "miss_prob", (0.0, 0.1, 0.25, 0.5)),
 }
+
+# An instance is "small" when its top covers fewer pixels than a square of this side lying on
+# the table would (in the env's image: 560 px at 320 x 240 from 0.65 m). Of both object sets
+# only the plum (a 52 mm sphere, 518 px) is that small; the next are the yellow duckie (632 px)
+# and the red block (657 px). A threshold below every object's area misses nothing: the miss
+# axis then measures the exact camera four times (as one kept run did, at 400 px).
+SMALL_TOP_M = 0.05
+
+
+def small_object_area_px(env_config, side_m: float = SMALL_TOP_M) -> int:
+    """Pixels of a ``side_m`` x ``side_m`` square on the table (z = 0) in the image of an env
+    with ``env_config`` (its camera height and image size; the D435 lens scaled to them)."""
+    k = camera.Intrinsics().scaled(int(env_config.image_width), int(env_config.image_height))
+    return round((side_m * k.fx / float(env_config.camera_height_m)) * (side_m * k.fy / float(env_config.camera_height_m)))
+
 
 # The depth model's terms with every one off: exact depth through an enabled model.
 DEPTH_OFF = {"subpixel": 0.0, "shadow": False, "edge_dropout": 0.0, "quantum_m": 0.0}
@@ -75,7 +91,7 @@ def get_config(axes: str = "noise"):
     for group in groups:
         c.env[group].enabled = True  # the group keeps its other fields: each can be set on the command line
     if "miss" in names:
-        c.env.segmentation_model.miss_area_px = 400
+        c.env.segmentation_model.miss_area_px = small_object_area_px(c.env)
     if mixed:
         c.env.depth_model.update(DEPTH_OFF)
     d435 = sensing.DepthModel()

@@ -5,8 +5,10 @@ import importlib
 import os
 
 import ml_collections
+import numpy as np
 import pytest
 
+from envs import objects
 from idt_jax import config_check
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -133,11 +135,28 @@ def _env_config(**overrides):
     return c
 
 
+def test_the_miss_axis_threshold_makes_the_plum_small_and_the_boxes_not():
+    # Each object's top in the env's image, by its geometry: a sphere's silhouette at its
+    # equator's height, a single box's top face at its top; a threshold below every object would
+    # make the miss axis miss nothing.
+    sensing = importlib.import_module("configs.eval_sensing")
+    env = sensing.get_config("miss").env
+    threshold = env.segmentation_model["miss_area_px"]
+    fx = 615.0 * env.image_width / 640
+    scale = lambda z: (fx / (env.camera_height_m - z)) ** 2  # pixels per square metre at height z
+    plum = objects.OBJECTS["plum"].geoms[0]
+    assert np.pi * plum.size[0] ** 2 * scale(plum.size[0]) < threshold
+    for spec in objects.OBJECTS.values():
+        if len(spec.geoms) == 1 and spec.geoms[0].kind == "box":
+            (box,) = spec.geoms
+            assert 4 * box.size[0] * box.size[1] * scale(box.pos[2] + box.size[2]) > threshold, spec.name
+
+
 def test_sensing_sweep_enables_its_model_and_sweeps_one_field():
     sensing = importlib.import_module("configs.eval_sensing")
     c = sensing.get_config("grow")
     assert c.env.segmentation_model["enabled"] and [s["segmentation_model"]["grow_px"] for s in c.sweep] == [-2, -1, 0, 1, 2]
-    assert sensing.get_config("miss").env.segmentation_model["miss_area_px"] == 400
+    assert sensing.get_config("miss").env.segmentation_model["miss_area_px"] == sensing.small_object_area_px(c.env) == 560
     for bad in ("blur", "noise,"):
         with pytest.raises(ValueError, match="axis must be one of"):
             sensing.get_config(bad)
