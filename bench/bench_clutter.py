@@ -114,9 +114,9 @@ def build(variant, a):
         if len(a.worlds) != 1:
             raise SystemExit("physics_impl=warp sizes its contact pool for one world count: give one --worlds")
         overrides.setdefault("warp_worlds", a.worlds[0])
-    env = envs.make(
-        "ur5_clutter", object_set=object_set, image_width=a.width, image_height=a.height, ray_chunks=a.ray_chunks, **overrides
-    )
+    # A variant may set the image's fields too (a caster's own ray_chunks: they must divide its passes).
+    env = envs.make("ur5_clutter", **{"object_set": object_set, "image_width": a.width, "image_height": a.height,
+                                      "ray_chunks": a.ray_chunks, **overrides})
     pcfg = env.planner_config()
     params = planner.default_params("idt")
 

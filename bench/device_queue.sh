@@ -7,10 +7,11 @@
 #   bash bench/device_queue.sh check      # here, before any call: every run's flags and config parse
 #   bash bench/device_queue.sh 1          # on the device; carry .whl, .wp1 and .wp2
 #   bash bench/device_queue.sh 1 RUN...   # call 1 with other runs instead of its own (queue
-#                                         # names or NAME=SCRIPT:FLAGS specs; no Warp)
+#                                         # names or NAME=SCRIPT:FLAGS specs; MJX-Warp only
+#                                         # where call 2 installed it on this machine)
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
 #                                         # (MJX-Warp is complete from here)
-#   bash bench/device_queue.sh 3 ... 8    # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 3 ... 5    # more calls on the same machine; carry nothing
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
 # mujoco-mjx==4.2.0 glfw trimesh websockets ml-collections==1.1.0" (.whl; no PyOpenGL: no call renders), and
@@ -24,65 +25,46 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1 [RUN...]|2|...|8}
+stage=${1:?usage: device_queue.sh check|1 [RUN...]|2|...|5}
 shift
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
 export PYTHONPATH=/tmp/site:$PWD
 
 paper="--config=configs/eval_paper.py"  # all 6,000 worlds in one call, the culled caster
-candidates="'--config.methods=(\"idt\",\"idt_plus\",\"idt_palm\",\"idt_plus_palm\",\"idt_aimed\",\"idt_plus_peak\")'"
 
-# 1: the wall-time table's "before" in full on this machine: MJX-JAX at the evaluation's
-#    earlier settings (1,000 worlds per call, the mjx caster; about 340 s on an H200). MJX-Warp
-#    is not installed yet in this call. (Table 3 through the D435 model on MJX-JAX is kept:
-#    2026-12-24_h200_eval_paper_realsense.)
+# Kept: the wall time before/after on one machine, Table 3 through the D435 model on Warp,
+# the idt variant's selection and held-out runs, clutter removal, the four sensing axes
+# (bench/results/2026-12-24_h200_*). What is left:
+
+# 1: the paper's training wall time (target <= 20 s with process start and compilation),
+#    cold then warm; JAX only (MJX-Warp is not installed yet in this call).
 runs_1=(
-  "eval_paper_jax=eval.py:$paper --config.env.physics_impl=jax --config.worlds_per_device=1000 --config.env.ray_chunks=8 --config.env.camera_caster=mjx"
+  "train_paper_cold=train.py:--config=configs/paper.py"
+  "train_paper_warm=train.py:--config=configs/paper.py"
 )
-# 2: the "after" on the same machine: Table 3 on MJX-Warp (the GPU default, the reference
-#    engine: docs/physics.md, "Which engine"), cold (Warp compiles its kernels) and warm.
-#    Kept from another machine: 170.3 s cold, 31.2 s warm (2026-12-24_h200_eval_paper_warp_wall).
+# 2: the sensing axis of missed small objects with its threshold from the camera (the kept
+#    run's 400 px missed nothing), then the noise-robust top reading (median3_min) at the
+#    two noise levels where the minimum's bias cost most. Warp compiles its kernels here.
 runs_2=(
-  "eval_paper_warp_cold=eval.py:$paper"
-  "eval_paper_warp_warm=eval.py:$paper"
-)
-# 3: Table 3 through the D435 model on the reference engine, then the physics bench (targets:
-#    >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo in the same run) with both
-#    casters in what is left.
-runs_3=(
-  "eval_paper_realsense_warp=eval.py:--config=configs/eval_paper_realsense.py"
-)
-# 4: the variant selection on the validation scenes (seed 101); the held-out run (seed 202)
-#    follows in the same call with the winner scripts/select_variant.py names.
-runs_4=(
-  "select_seed101=eval.py:$paper --config.seed=101 $candidates --config.worlds_per_device=5000 --config.env.ray_chunks=40 --config.env.camera_caster=culled --config.figure_scenes=0"
-)
-heldout() {  # the held-out run of idt against the chosen variant $1
-  echo "heldout_seed202=eval.py:$paper --config.seed=202 '--config.methods=(\"idt\",\"$1\")' --config.worlds_per_device=4000 --config.env.ray_chunks=32 --config.env.camera_caster=culled --config.figure_scenes=0"
-}
-# 5: the sensing curves on the reference engine, both axes whole (the kept levels,
-#    bench/results/2026-12-24_h200_eval_sensing, ran on MJX-JAX, whose can rows are its own:
-#    docs/physics.md, "Which engine"): 10 levels x 500 scenes x 6 cells, one compilation; a
-#    stopped run keeps its finished levels.
-runs_5=(
-  "sensing_warp=eval.py:--config=configs/eval_sensing.py:noise,grow --config.figure_scenes=0"
-)
-# 6: the noise-robust top reading (planner_top_reading=median3_min) at the two noise levels
-#    where the minimum's bias cost most (docs/results.md, Sensing).
-runs_6=(
+  "sensing_miss=eval.py:--config=configs/eval_sensing.py:miss --config.figure_scenes=0"
   "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
 )
-# 7: clutter removal at the three densities, the other two segmentation axes.
-runs_7=(
-  "eval_clear=eval.py:--config=configs/eval_clear.py:presets --config.env.camera_caster=culled"
-  "sensing_merge_miss=eval.py:--config=configs/eval_sensing.py:merge,miss --config.figure_scenes=0"
+# 3: the density sweep on the reference engine (the kept one ran on MJX-JAX), then the
+#    physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo in the
+#    same run) with both casters in what is left.
+runs_3=(
+  "density_warp=eval.py:--config=configs/eval_density.py --config.figure_scenes=0"
 )
-# 8: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
+# 4: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
 #    262,144 executed attempts, then the training): the generation rate against the target
-#    of 1M attempts in 10 minutes, and a first trained ggcnn. After call 2 (Warp installed).
-runs_8=(
+#    of 1M attempts in 10 minutes, and a first trained ggcnn.
+runs_4=(
   "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
+)
+# 5: the full 1M attempts, if 4's rate says it fits a call.
+runs_5=(
+  "dense_full=train.py:--config=configs/dense.py"
 )
 
 queue() {  # runs the given specs one at a time within the deadline
@@ -96,7 +78,7 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
   return 0
 }
 
-queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}" "${runs_7[@]}" "${runs_8[@]}")  # every call's runs (the held-out run's spec is made in call 4)
+queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}")  # every call's runs
 
 named_runs() {  # run specs, one per line: a queue run's name gives its spec, a spec itself
   local name spec
@@ -112,7 +94,7 @@ named_runs() {  # run specs, one per line: a queue run's name gives its spec, a 
 
 case "$stage" in
   check)
-    python scripts/run_evals.py --out /tmp/device_queue_check --check "${queued[@]}" "$(heldout idt_plus)" || exit 1
+    python scripts/run_evals.py --out /tmp/device_queue_check --check "${queued[@]}" || exit 1
     for spec in "${queued[@]}"; do  # each is found by its name (call 1's RUN..., call 3)
       [ "$(named_runs "${spec%%=*}")" = "$spec" ] || { echo "device_queue: named_runs does not find ${spec%%=*}" >&2; exit 1; }
     done
@@ -158,22 +140,15 @@ case "$stage" in
     t0=$(date +%s) && total=$deadline && deadline=$((total - 170))
     queue "${runs_3[@]}"
     timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
-      --config physics_impl=warp --variant culled camera_caster=culled --out "$out/bench_clutter_warp.json" 2>&1 \
+      --config physics_impl=warp --variant culled camera_caster=culled ray_chunks=240 --out "$out/bench_clutter_warp.json" 2>&1 \
       | grep -v "it/s\]" | tail -12
     ;;
-  4)
-    t0=$(date +%s)
-    queue "${runs_4[@]}"
-    winner=$(python scripts/select_variant.py /tmp/run_evals/select_seed101 | tee /dev/stderr | tail -n 1) || exit 1
-    deadline=$((deadline - $(date +%s) + t0))
-    queue "$(heldout "$winner")"
-    ;;
-  5 | 6 | 7 | 8)
+  4 | 5)
     runs="runs_${stage}[@]"
     queue "${!runs}"
     ;;
   *)
-    echo "usage: device_queue.sh check|1 [RUN...]|2|...|8" >&2
+    echo "usage: device_queue.sh check|1 [RUN...]|2|...|5" >&2
     exit 2
     ;;
 esac

@@ -293,6 +293,25 @@ class ClutterEnv:
             raise ValueError(f"planner_top_reading must be one of {planner_lib.TOP_READINGS}, got {c.planner_top_reading!r}")
         if c.camera_caster not in CAMERA_CASTERS:
             raise ValueError(f"camera_caster must be one of {CAMERA_CASTERS}, got {c.camera_caster!r}")
+        # An image's rays (or the culled caster's tiles) split into ray_chunks equal passes;
+        # a count that does not divide them would cast everything in one pass, whose memory
+        # at thousands of worlds is what the chunks exist to bound.
+        tile = int(c.camera_tile)
+        tiled = c.camera_caster == "culled"
+        if tiled and (tile < 1 or c.image_height % tile or c.image_width % tile):
+            passes = 0  # raycast.make_tiles names the tile that does not fit
+        elif tiled:
+            passes, unit = (c.image_height // tile) * (c.image_width // tile), f"the culled caster's {tile} x {tile} px tiles"
+        else:
+            passes, unit = int(c.image_height) * int(c.image_width), "the image's pixels"
+        if passes and passes % int(c.ray_chunks):
+            near = [d for d in range(1, passes + 1) if passes % d == 0]
+            below = max(d for d in near if d <= int(c.ray_chunks))
+            above = min((d for d in near if d >= int(c.ray_chunks)), default=passes)
+            raise ValueError(
+                f"ray_chunks = {c.ray_chunks} must divide the {passes} of {unit} (it sets how many equal passes cast them); "
+                f"e.g. {below} or {above}"
+            )
         if not c.camera_height_m > 0.3:
             raise ValueError(
                 f"camera_height_m = {c.camera_height_m!r}: the camera looks down at the table (z = 0) and must be above "

@@ -178,6 +178,9 @@ def test_a_model_of_the_wrong_layout_names_both_layouts():
         (dict(ray_chunks=0), "ray_chunks and placement_candidates must be >= 1"),
         (dict(placement_candidates=0), "ray_chunks and placement_candidates must be >= 1"),
         (dict(camera_height_m=0.05), "camera_height_m"),
+        # One pass over every tile of every world: the bench's out-of-memory at 8,192 worlds.
+        (dict(camera_caster="culled", ray_chunks=256), r"ray_chunks = 256 must divide the 1200 of the culled caster's 8 x 8 px tiles.*240 or 300"),
+        (dict(ray_chunks=7), r"must divide the 76800 of the image's pixels.*6 or 8"),
         (dict(physics={"conee": "elliptic"}), "unknown ur5_clutter physics option"),
         (dict(schedule={"descend_s": -0.2}), "schedule.descend_s must be >= 0"),
         (dict(schedule={"stop": "protective"}), "stop must be one of"),
