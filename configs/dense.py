@@ -30,8 +30,11 @@ def get_config(size: str = ""):
         c.data.worlds_per_call = 4096
         c.data.vmap_worlds = 0
         # 4,096 worlds x 76,800 rays tested against every seen geom at once asked XLA for
-        # 214 GiB on an H100; 64 passes hold one to what eval_paper.py casts (tests/test_configs.py).
-        c.data.env.ray_chunks = 64
+        # 214 GiB on an H100; the culled caster (eval_paper.py's: each 8 x 8 px tile tested
+        # only against the geoms it can hit, the same images within 1 mm) in 40 passes of its
+        # 1,200 tiles casts fewer rays per pass than eval_paper.py (tests/test_configs.py).
+        c.data.env.camera_caster = "culled"
+        c.data.env.ray_chunks = 40
         c.train.batch_size = 512
         c.train.steps = 20000
         c.train.log_every = 1000
