@@ -5,10 +5,14 @@ Writes ``trials.jsonl``, ``summary.json``, ``summary.md``, ``success.png`` and
 ``grasps.png`` to ``config.workdir`` (see ``envs/evaluation.py``).
 """
 
-from absl import app, flags, logging
-from ml_collections import config_flags
+import time
 
-from idt_jax import compile_cache
+_STARTED = time.perf_counter()  # the process's own seconds before the evaluation: imports, flags, JAX's backend
+
+from absl import app, flags, logging  # noqa: E402
+from ml_collections import config_flags  # noqa: E402
+
+from idt_jax import compile_cache  # noqa: E402
 
 _CONFIG = config_flags.DEFINE_config_file("config", None, "evaluation config (configs/eval_*.py)", lock_config=True)
 _DISTRIBUTED = flags.DEFINE_bool("distributed", False, "call jax.distributed.initialize() first (multi-host)")
@@ -34,10 +38,16 @@ def main(argv):
                                    process_id=_PROCESS_ID.value)
     from envs import evaluation
 
+    jax.devices()  # the backend's start counts as the process's, not the evaluation's
+    before = time.perf_counter() - _STARTED
     evaluation.run(config)
     if jax.process_index() == 0:
         print(open(f"{config.workdir}/summary.md").read())
         print(f"wrote {config.workdir}/summary.json, trials.jsonl, summary.md, success.png")
+        # With summary.json's wall_s (the evaluation) and outputs_s (the files after it), what
+        # a run's process wall is made of; the rest is the interpreter's start and exit.
+        print(f"process: {before:.1f} s before the evaluation (imports, flags, JAX's backend), "
+              f"{time.perf_counter() - _STARTED:.1f} s to here")
 
 
 if __name__ == "__main__":

@@ -449,14 +449,14 @@ def _result(config, env, summaries, rows, wall, complete) -> dict:
 
 
 def _write_outputs(config, env, result, summaries, rows, figures=True, first_views=None):
-    """trials.jsonl, summary.json and summary.md; with ``figures``, also success.png and
-    (with ``first_views``, :class:`SettingRun`'s) grasps.png."""
+    """trials.jsonl, summary.md and summary.json; with ``figures``, also success.png and
+    (with ``first_views``, :class:`SettingRun`'s) grasps.png. summary.json comes last, with
+    ``outputs_s``: the seconds the others took (host time after the evaluation's wall)."""
+    t0 = time.perf_counter()
     w = config.workdir
     with open(os.path.join(w, "trials.jsonl"), "w") as f:
         for r in rows:
             f.write(json.dumps(r, sort_keys=True) + "\n")
-    with open(os.path.join(w, "summary.json"), "w") as f:
-        json.dump(result, f, indent=1)
     md = [] if result["complete"] else [f"**Incomplete**: {len(summaries)} of {len(config.sweep)} settings so far.\n"]
     for i, s in enumerate(summaries):
         title = "Evaluation" if len(config.sweep) <= 1 else f"Setting {i}: {s['setting']}"
@@ -472,12 +472,14 @@ def _write_outputs(config, env, result, summaries, rows, figures=True, first_vie
     )
     with open(os.path.join(w, "summary.md"), "w") as f:
         f.write("\n".join(md) + "\n")
-    if not figures:
-        return
-    report.success_plot(summaries[-1], os.path.join(w, "success.png"))
-    if first_views:
-        last = len(summaries) - 1  # the setting ``env`` and the views belong to
-        grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last], first_views)
+    if figures:
+        report.success_plot(summaries[-1], os.path.join(w, "success.png"))
+        if first_views:
+            last = len(summaries) - 1  # the setting ``env`` and the views belong to
+            grasp_figure(env, config, os.path.join(w, "grasps.png"), [r for r in rows if r["setting"] == last], first_views)
+    result["outputs_s"] = time.perf_counter() - t0
+    with open(os.path.join(w, "summary.json"), "w") as f:
+        json.dump(result, f, indent=1)
 
 
 def write_videos(env, clips, out_dir, size=(320, 240), frame_stride=5):

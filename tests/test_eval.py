@@ -118,6 +118,9 @@ def test_paper_protocol_summary_and_trials(paper_run):
     rows = read_trials(c.workdir)
     e = summary["experiments"]["exp1"]["pca"]
     check_rate(e)
+    # summary.json is written last and times the files before it (the figures included).
+    assert 0 < summary["outputs_s"] < summary["wall_s"]
+    assert os.path.getmtime(os.path.join(c.workdir, "summary.json")) >= os.path.getmtime(os.path.join(c.workdir, "success.png"))
     # Each of the 2 scenes' 3 objects is attempted at most once (never twice).
     assert e["scenes"] == 2
     per_scene = {}

@@ -107,7 +107,7 @@ def test_plot_sweep_orders_settings_by_the_swept_value(tmp_path):
     assert [x for x, _, _ in pts] == pytest.approx([5.0, 11.0, 27.5])
     lines = plot.table(pts, "gap_m").splitlines()
     assert lines[0] == "| gap_m | exp1 idt | exp1 pca |" and lines[2].startswith("| 2-8 | 50.0")
-    plot.plot(pts, "gap, mm", str(tmp_path / "d.png"))
+    plot.plot([(pts, "gap, mm")], str(tmp_path / "d.png"))
     assert os.path.getsize(tmp_path / "d.png") > 1000
 
 
@@ -137,6 +137,21 @@ def test_plot_sweep_picks_one_axis_of_a_run_of_several(tmp_path, capsys):
     assert [label for _, label, _ in plot.points([str(tmp_path / "a")], "depth_model.subpixel")] == ["0", "0.08"]
     with pytest.raises(SystemExit, match="no setting sets"):
         plot.points([str(tmp_path / "a")], "segmentation_model.merge_prob")
+    # A second run holding that axis: the first is left out for it, and one figure has a
+    # row of panels per axis.
+    os.makedirs(tmp_path / "b")
+    with open(tmp_path / "b" / "summary.json", "w") as f:
+        json.dump({"protocol": "paper", "settings": [level({"segmentation_model": {"merge_prob": p}}) for p in (0.5, 0.0)]}, f)
+    runs = [str(tmp_path / "a"), str(tmp_path / "b")]
+    assert [label for _, label, _ in plot.points(runs, "segmentation_model.merge_prob")] == ["0", "0.5"]
+    assert "a: no setting sets 'segmentation_model.merge_prob': left out" in capsys.readouterr().err
+    noise, merge = (plot.points(runs, "depth_model.subpixel"), "noise"), (plot.points(runs, "segmentation_model.merge_prob"), "merge")
+    plot.plot([noise], str(tmp_path / "one_row.png"))
+    plot.plot([noise, merge], str(tmp_path / "two_rows.png"))
+    import matplotlib.image
+
+    height = lambda name: matplotlib.image.imread(str(tmp_path / name)).shape[0]
+    assert height("two_rows.png") > 1.8 * height("one_row.png")
 
 
 def test_match_trials_pairs_attempts_within_the_scenes_both_runs_hold():
