@@ -62,6 +62,14 @@ runs_3=(
 runs_4=(
   "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
 )
+# ... then, in the same call, Table 3 with five methods (the paper's idt, the chosen idt variant,
+#    maf, pca and the ggcnn just trained, its weights copied to idt_jax/weights/ggcnn on the
+#    device), perfect camera and D435.
+five="'--config.methods=(\"idt\",\"idt_plus_palm\",\"maf\",\"pca\",\"ggcnn\")' --config.figure_scenes=0"
+runs_4b=(
+  "five_methods=eval.py:$paper $five"
+  "five_methods_realsense=eval.py:--config=configs/eval_paper_realsense.py $five"
+)
 # 5: the full 1M attempts, if 4's rate says it fits a call.
 runs_5=(
   "dense_full=train.py:--config=configs/dense.py"
@@ -78,7 +86,7 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
   return 0
 }
 
-queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}")  # every call's runs
+queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_4b[@]}" "${runs_5[@]}")  # every call's runs
 
 named_runs() {  # run specs, one per line: a queue run's name gives its spec, a spec itself
   local name spec
@@ -143,9 +151,17 @@ case "$stage" in
       --config physics_impl=warp --variant culled camera_caster=culled ray_chunks=240 --out "$out/bench_clutter_warp.json" 2>&1 \
       | grep -v "it/s\]" | tail -12
     ;;
-  4 | 5)
-    runs="runs_${stage}[@]"
-    queue "${!runs}"
+  4)
+    t0=$(date +%s)
+    queue "${runs_4[@]}"
+    model=/tmp/run_evals/dense_quarter/model
+    [ -f $model.msgpack ] || { echo "no trained ggcnn at $model.msgpack: no five-method table" >&2; exit 1; }
+    cp $model.msgpack idt_jax/weights/ggcnn.msgpack && cp $model.json idt_jax/weights/ggcnn.json || exit 1
+    deadline=$((deadline - $(date +%s) + t0))
+    queue "${runs_4b[@]}"
+    ;;
+  5)
+    queue "${runs_5[@]}"
     ;;
   *)
     echo "usage: device_queue.sh check|1 [RUN...]|2|...|5" >&2
