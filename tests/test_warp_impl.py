@@ -2,7 +2,7 @@
 
 Warp pools the contacts of all worlds of a vmapped call in one unbatched list, so every
 per-world contact question (``envs.contacts``) and every merge of two Data
-(``mjx.Data.where``) must keep worlds apart. Two worlds of dense exp2 scenes, vmapped:
+(``mjx.Data.where``) must keep worlds apart. Three worlds of dense exp2 scenes, vmapped:
 reset -> observe -> idt grasp of slot 1 -> execute. Warp's CPU kernels compile in about a
 minute the first time (cached under ~/.cache/warp after that); here at -O0 instead of
 Warp's -O2 for CPUs, which cut a cold run of this module from 83 to 69 s.
@@ -24,7 +24,7 @@ from idt_jax import planner
 
 pytestmark = pytest.mark.slow  # MJX physics compiles
 
-WORLDS = 2
+WORLDS = 3  # two dense exp2 scenes (a brick and an eraser in slot 1) and one with a Sprite can
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,9 @@ def warp_run():
         after, info = env.execute_grasp(state, grasp, target_slot=1)
         return state, near, contacts.penetrating_count(d), grasp, after, info, jnp.sum(env.observe(after)[1] == 1)
 
-    keys = jax.random.split(jax.random.PRNGKey(3), WORLDS)
+    # The can is where MJX-JAX's grip differs from C MuJoCo's and MJX-Warp's does not
+    # (docs/physics.md, "Which engine"): its attempt guards that choice below.
+    keys = jnp.concatenate([jax.random.split(jax.random.PRNGKey(3), 2), jax.random.PRNGKey(127)[None]])
     return env, scene.jit(jax.vmap(cycle))(keys)
 
 
@@ -101,6 +103,10 @@ def test_warp_attempts_end_as_in_c_mujoco(warp_run):
     differ: docs/physics.md, "Which engine"), runs each world's attempt again from the same
     settled state (envs.mujoco_reference): the same reason, the target lifted as high to 1 cm."""
     env, (state, _, _, grasp, _, info, _) = warp_run
+    # The third world's target is the can, held and lifted on both engines (MJX-JAX let cans
+    # slide out of grips that held in C MuJoCo).
+    assert env.object_names[int(np.asarray(state.slot_object)[2, 0])] == "sprite_can"
+    assert clutter.ENV_REASONS[int(info.reason[2])] == "ok" and float(info.lift_m[2]) > 0.15
     for w in range(WORLDS):
         world = types.SimpleNamespace(slot_object=np.asarray(state.slot_object)[w], data=types.SimpleNamespace(
             **{f: np.asarray(getattr(state.data, f))[w] for f in env.STATE_FIELDS}))
