@@ -43,17 +43,25 @@ runs_1=(
   "train_paper_cold=train.py:--config=configs/paper.py"
   "train_paper_warm=train.py:--config=configs/paper.py"
 )
-# 2: the sensing axis of missed small objects with its threshold from the camera (the kept
-#    run's 400 px missed nothing), then the noise-robust top reading (median3_min) at the
-#    two noise levels where the minimum's bias cost most. Warp compiles its kernels here.
+# 2: Table 3 cold and warm with Warp's kernels at -O1 (warp_optimization_level), then at its
+#    default -O3, on this one machine: does a cheaper compile (cold target <= 60 s; 93 s of
+#    the 175 s cold run was Warp's kernels) cost device time or outcomes? Warp compiles
+#    its kernels here (its cache keys the level).
 runs_2=(
+  "eval_paper_warp_o1_cold=eval.py:$paper --config.env.warp_optimization_level=1 --config.figure_scenes=0"
+  "eval_paper_warp_o1_warm=eval.py:$paper --config.env.warp_optimization_level=1 --config.figure_scenes=0"
+  "eval_paper_warp_cold=eval.py:$paper --config.figure_scenes=0"
+  "eval_paper_warp_warm=eval.py:$paper --config.figure_scenes=0"
+)
+# 3: the sensing axis of missed small objects with its threshold from the camera (the kept
+#    run's 400 px missed nothing), the noise-robust top reading (median3_min) at the two
+#    noise levels where the minimum's bias cost most, the density sweep on the reference
+#    engine (the kept one ran on MJX-JAX), then the physics bench (targets: >= 10,000
+#    attempts/s at 8,192 worlds, >= 10x C MuJoCo in the same run) with both casters in what
+#    is left.
+runs_3=(
   "sensing_miss=eval.py:--config=configs/eval_sensing.py:miss --config.figure_scenes=0"
   "sensing_median3_top=eval.py:--config=configs/eval_sensing.py:noise=0.08,noise=0.12 --config.env.planner_top_reading=median3_min --config.figure_scenes=0"
-)
-# 3: the density sweep on the reference engine (the kept one ran on MJX-JAX), then the
-#    physics bench (targets: >= 10,000 attempts/s at 8,192 worlds, >= 10x C MuJoCo in the
-#    same run) with both casters in what is left.
-runs_3=(
   "density_warp=eval.py:--config=configs/eval_density.py --config.figure_scenes=0"
 )
 # 4: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =

@@ -136,6 +136,11 @@ def default_config() -> ml_collections.ConfigDict:
     c.warp_worlds = 0
     c.warp_contacts_per_world = 96
     c.warp_njmax = 0
+    # The optimization level Warp compiles its CUDA kernels at (0-3; -1: Warp's own, -O3): a
+    # cold start spends most of its time compiling them (docs/benchmarks.md), and the level
+    # trades that against their speed. Warp's setting is process-wide and read when a kernel
+    # module first loads, so the first Warp env of a process decides it.
+    c.warp_optimization_level = -1
     c.schedule = ml_collections.ConfigDict(dataclasses.asdict(ge.GraspSchedule()))
     return c
 
@@ -257,6 +262,10 @@ class ClutterEnv:
         # Constraint rows a world may have on MJX-Warp (make_data's njmax).
         self.warp_njmax = int(c.warp_njmax) or scene.max_constraint_rows(self.model, int(c.warp_contacts_per_world))
         if c.physics_impl == "warp":
+            if int(c.warp_optimization_level) >= 0:
+                import warp
+
+                warp.config.optimization_level = int(c.warp_optimization_level)
             naconmax = int(c.warp_worlds) * int(c.warp_contacts_per_world)
             d0 = mjx.make_data(self.model, impl="warp", naconmax=naconmax, njmax=self.warp_njmax)
         else:
@@ -345,6 +354,8 @@ class ClutterEnv:
                 "physics_impl='warp' needs warp_worlds >= 1 (the number of worlds each vmapped call "
                 "holds: it sizes the contact pool they share) and warp_contacts_per_world >= 1"
             )
+        if integer("warp_optimization_level") not in (-1, 0, 1, 2, 3):
+            raise ValueError(f"warp_optimization_level must be -1 (Warp's default) or 0-3, got {c.warp_optimization_level!r}")
         if integer("warp_njmax") < 0:
             raise ValueError(f"warp_njmax must be an integer >= 0 (0: sized from warp_contacts_per_world), got {c.warp_njmax!r}")
 

@@ -181,6 +181,7 @@ def test_a_model_of_the_wrong_layout_names_both_layouts():
         # One pass over every tile of every world: the bench's out-of-memory at 8,192 worlds.
         (dict(camera_caster="culled", ray_chunks=256), r"ray_chunks = 256 must divide the 1200 of the culled caster's 8 x 8 px tiles.*240 or 300"),
         (dict(ray_chunks=7), r"must divide the 76800 of the image's pixels.*6 or 8"),
+        (dict(warp_optimization_level=4), "warp_optimization_level must be -1"),
         (dict(physics={"conee": "elliptic"}), "unknown ur5_clutter physics option"),
         (dict(schedule={"descend_s": -0.2}), "schedule.descend_s must be >= 0"),
         (dict(schedule={"stop": "protective"}), "stop must be one of"),

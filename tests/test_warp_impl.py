@@ -29,10 +29,11 @@ WORLDS = 3  # two dense exp2 scenes (a brick and an eraser in slot 1) and one wi
 
 @pytest.fixture(scope="module")
 def warp_run():
-    # Before the first kernel loads; a process-wide setting, so set only where Warp runs (no
-    # other module runs Warp's kernels), not at collection.
-    warp.config.optimization_level = 0
-    env = envs.make("ur5_clutter", object_set="exp2", physics_impl="warp", warp_worlds=WORLDS, image_width=96, image_height=72)
+    # Warp's -O0 (warp_optimization_level: process-wide, before the first kernel loads; no
+    # other module runs Warp's kernels).
+    env = envs.make("ur5_clutter", object_set="exp2", physics_impl="warp", warp_worlds=WORLDS, image_width=96, image_height=72,
+                    warp_optimization_level=0)
+    assert warp.config.optimization_level == 0
     params = planner.default_params("idt")
     pcfg = env.planner_config()
 
