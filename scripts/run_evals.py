@@ -115,8 +115,8 @@ def run_one_at_a_time(runs, out, env, deadline, min_run_s):
 
 # Parses each run's flags as its script does (absl and ml_collections' config flag, the
 # overrides applied to the loaded config; eval.py's validation of the result and the env it
-# builds, compiling nothing) and stops there: an override before its file, an unknown field, a value of the wrong type or an
-# unknown policy fails here, not after a device call started.
+# builds, compiling nothing) and stops there: an override before its file, an unknown field,
+# a value of the wrong type or an unknown policy fails here, not after a device call started.
 # One process for all runs, each with its own flag registry (the config flag finds its
 # overrides in the argv it is given): the imports are paid once.
 _PARSE_ONLY = """

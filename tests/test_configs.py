@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from envs import objects
-from idt_jax import config_check
+from idt_jax import camera, config_check
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NAMES = sorted(os.path.basename(p)[:-3] for p in glob.glob(os.path.join(ROOT, "configs", "*.py")) if not p.endswith("__init__.py"))
@@ -142,7 +142,7 @@ def test_the_miss_axis_threshold_makes_the_plum_small_and_the_boxes_not():
     sensing = importlib.import_module("configs.eval_sensing")
     env = sensing.get_config("miss").env
     threshold = env.segmentation_model["miss_area_px"]
-    fx = 615.0 * env.image_width / 640
+    fx = camera.Intrinsics().scaled(env.image_width, env.image_height).fx
     scale = lambda z: (fx / (env.camera_height_m - z)) ** 2  # pixels per square metre at height z
     plum = objects.OBJECTS["plum"].geoms[0]
     assert np.pi * plum.size[0] ** 2 * scale(plum.size[0]) < threshold
