@@ -12,6 +12,8 @@
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
 #                                         # (MJX-Warp is complete from here)
 #   bash bench/device_queue.sh 3 ... 5    # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 2|3 RUN... # those calls with other runs instead of their own
+#   bash bench/device_queue.sh bench      # the physics bench of call 3 alone (DEADLINE_S bounds it)
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
 # mujoco-mjx==4.2.0 glfw trimesh websockets ml-collections==1.1.0" (.whl; no PyOpenGL: no call renders), and
@@ -25,7 +27,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1 [RUN...]|2|...|5}
+stage=${1:?usage: device_queue.sh check|1|2|3 [RUN...]|4|5|bench}
 shift
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
@@ -94,6 +96,21 @@ stash_warp_parts() {  # keeps the Warp parts this call carried (pack_warp.sh) fo
   return 0
 }
 
+physics_bench() {  # the physics bench at 8,192 worlds on MJX-Warp within $1 seconds, both casters
+  timeout "$1" python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
+    --config physics_impl=warp --variant culled camera_caster=culled ray_chunks=240 --out "$out/bench_clutter_warp.json" 2>&1 \
+    | grep -v "it/s\]" | tail -12
+}
+
+pick_runs() {  # pick_runs ARRAY [RUN...]: the named runs replace the call's own in ARRAY
+  local -n runs=$1
+  shift
+  [ $# -eq 0 ] && return 0
+  local specs
+  specs=$(named_runs "$@") || return 1
+  mapfile -t runs <<< "$specs"
+}
+
 queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_4b[@]}" "${runs_5[@]}")  # every call's runs
 
 named_runs() {  # run specs, one per line: a queue run's name gives its spec, a spec itself
@@ -135,10 +152,7 @@ case "$stage" in
     stash_warp_parts
     nvidia-smi --query-gpu=name,memory.used,utilization.gpu --format=csv,noheader
     rm -rf ~/.cache/idt_jax
-    if [ $# -gt 0 ]; then
-      specs=$(named_runs "$@") || exit 1
-      mapfile -t runs_1 <<< "$specs"
-    fi
+    pick_runs runs_1 "$@" || exit 1
     queue "${runs_1[@]}"
     ;;
   2)
@@ -149,15 +163,18 @@ case "$stage" in
     cat /tmp/wparts/part* | xz -dc | tar x -C /tmp/site || exit 1
     python -c "from envs import clutter; assert clutter.warp_available(), 'no MJX-Warp'; print('MJX-Warp available')" || exit 1
     rm -rf ~/.cache/idt_jax
+    pick_runs runs_2 "$@" || exit 1
     queue "${runs_2[@]}"
     ;;
   3)
-    # Its run first, then the physics bench in the 170 s left.
+    # Its runs first, then the physics bench in the 170 s left.
     t0=$(date +%s) && total=$deadline && deadline=$((total - 170))
+    pick_runs runs_3 "$@" || exit 1
     queue "${runs_3[@]}"
-    timeout $((total - $(date +%s) + t0)) python bench/bench_clutter.py --worlds 8192 --ray_chunks 256 \
-      --config physics_impl=warp --variant culled camera_caster=culled ray_chunks=240 --out "$out/bench_clutter_warp.json" 2>&1 \
-      | grep -v "it/s\]" | tail -12
+    physics_bench $((total - $(date +%s) + t0))
+    ;;
+  bench)
+    physics_bench "$deadline"
     ;;
   4)
     t0=$(date +%s)
@@ -172,7 +189,7 @@ case "$stage" in
     queue "${runs_5[@]}"
     ;;
   *)
-    echo "usage: device_queue.sh check|1 [RUN...]|2|...|5" >&2
+    echo "usage: device_queue.sh check|1|2|3 [RUN...]|4|5|bench" >&2
     exit 2
     ;;
 esac

@@ -302,25 +302,21 @@ class ClutterEnv:
             raise ValueError(f"planner_top_reading must be one of {planner_lib.TOP_READINGS}, got {c.planner_top_reading!r}")
         if c.camera_caster not in CAMERA_CASTERS:
             raise ValueError(f"camera_caster must be one of {CAMERA_CASTERS}, got {c.camera_caster!r}")
-        # An image's rays (or the culled caster's tiles) split into ray_chunks equal passes;
-        # a count that does not divide them would cast everything in one pass, whose memory
-        # at thousands of worlds is what the chunks exist to bound.
+        # Checked here, at config time, as well as where the rays are cast: the message
+        # names the option.
         tile = int(c.camera_tile)
         tiled = c.camera_caster == "culled"
         if tiled and (tile < 1 or c.image_height % tile or c.image_width % tile):
             passes = 0  # raycast.make_tiles names the tile that does not fit
         elif tiled:
-            passes, unit = (c.image_height // tile) * (c.image_width // tile), f"the culled caster's {tile} x {tile} px tiles"
+            passes, unit = (c.image_height // tile) * (c.image_width // tile), f"tiles ({tile} x {tile} px) of the culled caster"
         else:
-            passes, unit = int(c.image_height) * int(c.image_width), "the image's pixels"
-        if passes and passes % int(c.ray_chunks):
-            near = [d for d in range(1, passes + 1) if passes % d == 0]
-            below = max(d for d in near if d <= int(c.ray_chunks))
-            above = min((d for d in near if d >= int(c.ray_chunks)), default=passes)
-            raise ValueError(
-                f"ray_chunks = {c.ray_chunks} must divide the {passes} of {unit} (it sets how many equal passes cast them); "
-                f"e.g. {below} or {above}"
-            )
+            passes, unit = int(c.image_height) * int(c.image_width), "pixels of the image"
+        if passes:
+            try:
+                raycast.checked_passes(int(c.ray_chunks), passes, unit)
+            except ValueError as e:
+                raise ValueError(f"ray_chunks = {c.ray_chunks}: {e}") from None
         if not c.camera_height_m > 0.3:
             raise ValueError(
                 f"camera_height_m = {c.camera_height_m!r}: the camera looks down at the table (z = 0) and must be above "
@@ -582,7 +578,8 @@ class ClutterEnv:
             cast = lambda v: raycast.cast(self._ray_candidates, model.geom_size, d.geom_xpos, d.geom_xmat, origin, v)
         else:
             cast = jax.vmap(lambda v: mjx.ray(model, d, origin, v, geomgroup=self._ray_geomgroup))
-        if chunks <= 1 or dirs.shape[0] % chunks:
+        chunks = raycast.checked_passes(int(chunks), dirs.shape[0], "rays")
+        if chunks == 1:
             return cast(dirs)
         dist, geom = jax.lax.map(cast, dirs.reshape(chunks, -1, 3))
         return dist.reshape(-1), geom.reshape(-1)

@@ -211,6 +211,20 @@ def _spare(geom_type, size):
     return jnp.all(size[:, :n] <= SPARE_SIZE_M, -1)
 
 
+def checked_passes(chunks: int, count: int, unit: str) -> int:
+    """``chunks`` if it splits ``count`` items (``unit`` names them) into equal passes; else a
+    ValueError naming the nearest counts that do. No fallback to one pass: that would cast
+    every ray of every world at once, the memory the passes exist to bound."""
+    if chunks < 1:
+        raise ValueError(f"the number of passes must be >= 1, got {chunks}")
+    if count % chunks:
+        divisors = [d for d in range(1, count + 1) if count % d == 0]
+        below = max(d for d in divisors if d <= chunks)
+        above = min((d for d in divisors if d >= chunks), default=count)
+        raise ValueError(f"{chunks} passes must divide the {count} {unit}; e.g. {below} or {above}")
+    return chunks
+
+
 def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs, tiles: Tiles, k: dict, chunks: int = 1,
                 recast_tiles: int = RECAST_TILES):
     """As :func:`cast`, with each tile's rays tested only against the geoms near it.
@@ -218,13 +232,14 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
     ``dirs`` (R, 3) the image's row-major directions (those ``tiles`` was made from);
     ``k``: geoms tested per tile, per type (``{SPHERE: 4, CAPSULE: 4, BOX: 8}``; planes are
     always tested); ``chunks``: the tiles are cast in that many sequential passes (memory
-    at many worlds; it must divide the tile count, else one pass); ``recast_tiles``: up to
+    at many worlds; it must divide the tile count: a ValueError names the nearest that do); ``recast_tiles``: up to
     this many tiles that met more geoms than ``k`` are cast again against every candidate
     (the first ones in tile order; 0: none). -> (distance (R,), geom id (R,), tiles left
     as holes (int32 scalar): the overflowed tiles beyond ``recast_tiles``, whose pixels
     are -1 / -1)."""
     geom_size, geom_xpos, geom_xmat, dirs = (jnp.asarray(x) for x in (geom_size, geom_xpos, geom_xmat, dirs))
     n_tiles = tiles.axis.shape[0]
+    chunks = checked_passes(int(chunks), n_tiles, "tiles")
     tile_dirs = dirs[tiles.order].reshape(n_tiles, tiles.pixels, 3)
     axis, half_angle = jnp.asarray(tiles.axis), jnp.asarray(tiles.half_angle)
     # Per geom, once per image: bounding sphere as seen from the origin, frame, spare flag.
@@ -268,7 +283,7 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
         return best_t, best_id, overflow
 
     parts = (tile_dirs, axis, half_angle)
-    if chunks > 1 and n_tiles % chunks == 0:
+    if chunks > 1:
         split = lambda x: x.reshape(chunks, n_tiles // chunks, *x.shape[1:])
         best_t, best_id, overflow = jax.lax.map(one_pass, tuple(split(x) for x in parts))
         best_t, best_id, overflow = best_t.reshape(n_tiles, -1), best_id.reshape(n_tiles, -1), overflow.reshape(-1)

@@ -179,3 +179,10 @@ def test_overflowed_tiles_are_recast_against_every_geom(cluttered_world):
 def test_tiles_must_divide_the_image():
     with pytest.raises(ValueError, match="must divide"):
         raycast.make_tiles(image_directions(), 48, 48, 5)
+
+
+def test_culled_passes_must_divide_the_tiles(cluttered_world):
+    """36 tiles in 5 passes: refused before anything is traced (no silent single pass)."""
+    with pytest.raises(ValueError, match=r"5 passes must divide the 36 tiles; e.g. 4 or 6"):
+        culled_with_one_geom_per_type(cluttered_world, recast_tiles=0, chunks=5)
+    assert raycast.checked_passes(6, 36, "tiles") == 6

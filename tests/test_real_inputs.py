@@ -179,8 +179,8 @@ def test_a_model_of_the_wrong_layout_names_both_layouts():
         (dict(placement_candidates=0), "ray_chunks and placement_candidates must be >= 1"),
         (dict(camera_height_m=0.05), "camera_height_m"),
         # One pass over every tile of every world: the bench's out-of-memory at 8,192 worlds.
-        (dict(camera_caster="culled", ray_chunks=256), r"ray_chunks = 256 must divide the 1200 of the culled caster's 8 x 8 px tiles.*240 or 300"),
-        (dict(ray_chunks=7), r"must divide the 76800 of the image's pixels.*6 or 8"),
+        (dict(camera_caster="culled", ray_chunks=256), r"ray_chunks = 256: 256 passes must divide the 1200 tiles \(8 x 8 px\) of the culled caster.*240 or 300"),
+        (dict(ray_chunks=7), r"must divide the 76800 pixels of the image.*6 or 8"),
         (dict(warp_optimization_level=4), "warp_optimization_level must be -1"),
         (dict(physics={"conee": "elliptic"}), "unknown ur5_clutter physics option"),
         (dict(schedule={"descend_s": -0.2}), "schedule.descend_s must be >= 0"),
