@@ -11,8 +11,8 @@
 #                                         # where call 2 installed it on this machine)
 #   bash bench/device_queue.sh 2          # the next call, at once (warm machine); carry .wp3 and .wp4
 #                                         # (MJX-Warp is complete from here)
-#   bash bench/device_queue.sh 3 ... 5    # more calls on the same machine; carry nothing
-#   bash bench/device_queue.sh 2|3 RUN... # those calls with other runs instead of their own
+#   bash bench/device_queue.sh 3 ... 6    # more calls on the same machine; carry nothing
+#   bash bench/device_queue.sh 2|3 RUN... # those calls with other runs instead of their own ('none': only the installs)
 #   bash bench/device_queue.sh bench      # the physics bench of call 3 alone (DEADLINE_S bounds it)
 #
 # Setup here: ../shared/tools/device-wheels with PKGS="mujoco==4.2.0 mujoco-core==4.2.0
@@ -27,7 +27,7 @@
 # Environment: DEADLINE_S (default 540) bounds each call's runs.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-stage=${1:?usage: device_queue.sh check|1|2|3 [RUN...]|4|5|bench}
+stage=${1:?usage: device_queue.sh check|1|2|3 [RUN...]|4|5|6|bench}
 shift
 deadline=${DEADLINE_S:-540}
 out=${OUT:-/tmp/device_queue_out}
@@ -45,13 +45,10 @@ runs_1=(
   "train_paper_cold=train.py:--config=configs/paper.py"
   "train_paper_warm=train.py:--config=configs/paper.py"
 )
-# 2: Table 3 cold and warm with Warp's kernels at -O1 (warp_optimization_level), then at its
-#    default -O3, on this one machine: does a cheaper compile (cold target <= 60 s; 93 s of
-#    the 175 s cold run was Warp's kernels) cost device time or outcomes? Warp compiles
-#    its kernels here (its cache keys the level).
+# 2: Table 3 cold and warm on Warp at its default -O3 on this one machine (cold target <= 60 s,
+#    warm <= 30 s). Warp's kernels at -O1 (warp_optimization_level=1) were slower both cold
+#    and warm with the same outcomes on an H200 (docs/benchmarks.md): no -O1 runs.
 runs_2=(
-  "eval_paper_warp_o1_cold=eval.py:$paper --config.env.warp_optimization_level=1 --config.figure_scenes=0"
-  "eval_paper_warp_o1_warm=eval.py:$paper --config.env.warp_optimization_level=1 --config.figure_scenes=0"
   "eval_paper_warp_cold=eval.py:$paper --config.figure_scenes=0"
   "eval_paper_warp_warm=eval.py:$paper --config.figure_scenes=0"
 )
@@ -67,25 +64,28 @@ runs_3=(
   "density_warp=eval.py:--config=configs/eval_density.py --config.figure_scenes=0"
 )
 # 4: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
-#    262,144 executed attempts, then the training): the generation rate against the target
-#    of 1M attempts in 10 minutes, and a first trained ggcnn.
+#    262,144 executed attempts; 4,102 attempts/s after the first call on an H200), then 4,000
+#    training steps at a batch of 512 (the network is compute-bound there: ~40 steps/s on an
+#    H200, docs/benchmarks.md), in one process: a trained ggcnn on this machine for call 5.
 runs_4=(
-  "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
+  "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536 --config.train.steps=4000 --config.train.log_every=500"
 )
-# ... then, in the same call, Table 3 with five methods (the paper's idt, the chosen idt variant,
-#    maf, pca and the ggcnn just trained, its weights copied to idt_jax/weights/ggcnn on the
-#    device), perfect camera and D435.
+# 5: Table 3 with five methods (the paper's idt, the chosen idt variant, maf, pca and the
+#    ggcnn call 4 trained, its weights copied to idt_jax/weights/ggcnn on the device),
+#    perfect camera and D435.
 five="'--config.methods=(\"idt\",\"idt_plus_palm\",\"maf\",\"pca\",\"ggcnn\")' --config.figure_scenes=0"
-runs_4b=(
+runs_5=(
   "five_methods=eval.py:$paper $five"
   "five_methods_realsense=eval.py:--config=configs/eval_paper_realsense.py $five"
 )
-# 5: the full 1M attempts, if 4's rate says it fits a call.
-runs_5=(
-  "dense_full=train.py:--config=configs/dense.py"
+# 6: the full 1M attempts (generation alone is ~8 minutes on an H200: train on its
+#    attempts.npz in a later call with --config.data_path).
+runs_6=(
+  "dense_full=train.py:--config=configs/dense.py --config.train.steps=500 --config.train.log_every=500"
 )
 
 queue() {  # runs the given specs one at a time within the deadline
+  [ $# -eq 0 ] && return 0
   python scripts/run_evals.py --out "$out" --one_at_a_time --deadline_s "$deadline" --min_run_s 30 "$@" 2>&1 \
     | grep -v "it/s\]" | tail -80
 }
@@ -102,16 +102,17 @@ physics_bench() {  # the physics bench at 8,192 worlds on MJX-Warp within $1 sec
     | grep -v "it/s\]" | tail -12
 }
 
-pick_runs() {  # pick_runs ARRAY [RUN...]: the named runs replace the call's own in ARRAY
+pick_runs() {  # pick_runs ARRAY [RUN...]: the named runs replace the call's own in ARRAY ('none': no runs)
   local -n runs=$1
   shift
   [ $# -eq 0 ] && return 0
+  [ "$*" = none ] && { runs=(); return 0; }
   local specs
   specs=$(named_runs "$@") || return 1
   mapfile -t runs <<< "$specs"
 }
 
-queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_4b[@]}" "${runs_5[@]}")  # every call's runs
+queued=("${runs_1[@]}" "${runs_2[@]}" "${runs_3[@]}" "${runs_4[@]}" "${runs_5[@]}" "${runs_6[@]}")  # every call's runs
 
 named_runs() {  # run specs, one per line: a queue run's name gives its spec, a spec itself
   local name spec
@@ -177,19 +178,19 @@ case "$stage" in
     physics_bench "$deadline"
     ;;
   4)
-    t0=$(date +%s)
     queue "${runs_4[@]}"
-    model=/tmp/run_evals/dense_quarter/model
-    [ -f $model.msgpack ] || { echo "no trained ggcnn at $model.msgpack: no five-method table" >&2; exit 1; }
-    cp $model.msgpack idt_jax/weights/ggcnn.msgpack && cp $model.json idt_jax/weights/ggcnn.json || exit 1
-    deadline=$((deadline - $(date +%s) + t0))
-    queue "${runs_4b[@]}"
     ;;
   5)
+    model=/tmp/run_evals/dense_quarter/model
+    [ -f $model.msgpack ] || { echo "no trained ggcnn at $model.msgpack (call 4): no five-method table" >&2; exit 1; }
+    cp $model.msgpack idt_jax/weights/ggcnn.msgpack && cp $model.json idt_jax/weights/ggcnn.json || exit 1
     queue "${runs_5[@]}"
     ;;
+  6)
+    queue "${runs_6[@]}"
+    ;;
   *)
-    echo "usage: device_queue.sh check|1|2|3 [RUN...]|4|5|bench" >&2
+    echo "usage: device_queue.sh check|1|2|3 [RUN...]|4|5|6|bench" >&2
     exit 2
     ;;
 esac

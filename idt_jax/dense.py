@@ -64,13 +64,34 @@ class DenseGraspNet(nn.Module):
     kernels: Sequence[int] = (9, 5, 3)
 
     @nn.compact
-    def __call__(self, heights: jax.Array) -> jax.Array:
+    def __call__(self, heights: jax.Array, centre: int | None = None) -> jax.Array:
+        """``centre``: a pixel index c; given, returns only the (N, 4) outputs at (c, c).
+        The same numbers as the full maps there: the last transposed convolution, most of
+        the network's arithmetic (85% of it on 64 x 64 crops), runs on the window of its
+        input that output pixel depends on, not on the whole image."""
         x = heights[..., None]
         for f, k in zip(self.features, self.kernels):
             x = nn.relu(nn.Conv(f, (k, k), strides=(2, 2))(x))
-        for f, k in zip(reversed(self.features), reversed(self.kernels)):
+        decoder = list(zip(reversed(self.features), reversed(self.kernels)))
+        for i, (f, k) in enumerate(decoder):
+            if centre is not None and i == len(decoder) - 1:
+                x, centre = _window_around(x, centre, k)
             x = nn.relu(nn.ConvTranspose(f, (k, k), strides=(2, 2))(x))
-        return nn.Conv(len(OUTPUTS), (1, 1))(x)
+        out = nn.Conv(len(OUTPUTS), (1, 1))(x)
+        return out if centre is None else out[:, centre, centre]
+
+
+def _window_around(x: jax.Array, centre: int, kernel: int) -> tuple[jax.Array, int]:
+    """The square window of a stride-2 transposed convolution's input (N, n, n, C) that its
+    output pixel (centre, centre) reads, with a margin, and that pixel's index in the
+    window's output. A transposed convolution's padding depends only on its kernel and
+    stride, so cutting its input at row a shifts its output by 2a and changes nothing
+    farther than the kernel's reach from the cut."""
+    n = x.shape[1]
+    half = kernel // 2 + 1  # input pixels either side of centre / 2 (each reaches kernel / 2 outputs)
+    a = min(max(centre // 2 - half, 0), max(n - 2 * half, 0))
+    size = min(2 * half, n)
+    return x[:, a:a + size, a:a + size], centre - 2 * a
 
 
 @struct.dataclass
@@ -188,6 +209,18 @@ def centre_outputs(maps: jax.Array) -> jax.Array:
     """(N, S, S, 4) maps -> (N, 4) at the crops' centre pixel (the attempted grasp)."""
     c = maps.shape[1] // 2
     return maps[:, c, c, :]
+
+
+def apply_centre(model: DenseModel, crops: jax.Array) -> jax.Array:
+    """(N, S, S) square height crops -> (N, 4): ``centre_outputs(apply(model, crops))``
+    (the same numbers to float rounding), at about a quarter of the arithmetic: what
+    training and its held-out figures read."""
+    n, h, w = crops.shape
+    if h != w:
+        raise ValueError(f"apply_centre takes square crops, got {h} x {w}")
+    m = model.multiple
+    padded = jnp.pad(crops, ((0, 0), (0, -h % m), (0, -w % m)))
+    return model.net.apply({"params": model.params}, padded, centre=h // 2)
 
 
 def loss_fn(outputs: jax.Array, labels: AttemptLabels, stroke_m: float, angle_weight=1.0, width_weight=1.0) -> jax.Array:

@@ -88,7 +88,7 @@ def split(arrays: dict, heldout_fraction: float) -> tuple[Attempts, Attempts]:
 def metrics_of(model: dense.DenseModel, data: Attempts, c) -> dict:
     """Held-out loss, accuracy of the success prediction at 0.5, the base rate, and the
     success rate of the attempts the network ranks in its top decile."""
-    out = dense.centre_outputs(dense.apply(model, dense.dequantise(data.crops)))
+    out = dense.apply_centre(model, dense.dequantise(data.crops))
     loss = dense.loss_fn(out, data.labels, c.stroke_m, c.angle_weight, c.width_weight)
     p = jax.nn.sigmoid(out[:, 0])
     y = data.labels.success
@@ -113,7 +113,7 @@ def make_train_chunk(c):
         labels = dense.AttemptLabels(success=data.labels.success[idx], angle=angles, width=data.labels.width[idx])
 
         def loss_of(params):
-            out = dense.centre_outputs(dense.apply(model.replace(params=params), crops))
+            out = dense.apply_centre(model.replace(params=params), crops)
             return dense.loss_fn(out, labels, c.stroke_m, c.angle_weight, c.width_weight)
 
         loss, grads = jax.value_and_grad(loss_of)(model.params)

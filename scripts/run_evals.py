@@ -20,7 +20,8 @@ override; an ``eval.py`` run's config also through the evaluation's own validati
 names, protocol, sizes) and names the runs that fail: run it here before a device call.
 Writes ``OUT/NAME.tgz`` only (one file per run: a device machine returns few files) holding
 the workdir (written under ``--workroot``: summary.json, summary.md, trials.jsonl, plots,
-the run's log with its wall time), and prints each run's summary table and wall time last.
+the run's log with its wall time; files over 4 MiB, such as a dense run's attempts.npz, are
+left out and named), and prints each run's summary table and wall time last.
 Side by side, the processes share the card, so each allocates GPU memory on demand
 (``XLA_PYTHON_CLIENT_PREALLOCATE=false``) and their wall times are upper bounds.
 """
@@ -38,6 +39,7 @@ import tarfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PACK_FILE_LIMIT_BYTES = 4 * 2**20  # larger files (a dense run's attempts.npz) are not packed
 
 
 def parse(spec: str):
@@ -73,8 +75,18 @@ def finish(item, out, rc_text):
     wall = time.perf_counter() - t0
     log.write(f"{name} {rc_text} wall {wall:.0f} s\n")
     log.close()
+    left_out = []
+
+    def small_only(info):  # a machine returns files of at most 16 MiB: big data stays behind
+        if info.isfile() and info.size > PACK_FILE_LIMIT_BYTES:
+            left_out.append(f"{info.name} ({info.size / 2**20:.0f} MiB)")
+            return None
+        return info
+
     with tarfile.open(os.path.join(out, f"{name}.tgz"), "w:gz") as tar:
-        tar.add(workdir, arcname=name)
+        tar.add(workdir, arcname=name, filter=small_only)
+    if left_out:
+        print(f"{name}: left out of {name}.tgz, over {PACK_FILE_LIMIT_BYTES // 2**20} MiB: {', '.join(left_out)}", flush=True)
     md = os.path.join(workdir, "atlas.md" if os.path.exists(os.path.join(workdir, "atlas.md")) else "summary.md")
     print(f"{name} done: {rc_text}, {wall:.0f} s", flush=True)
     return f"== {name}: {rc_text}, wall {wall:.0f} s\n" + (open(md).read() if os.path.exists(md) else "(no summary)")

@@ -24,6 +24,26 @@ def test_output_maps_have_the_input_size(model):
         assert np.all(np.isfinite(np.asarray(out)))
 
 
+@pytest.mark.parametrize("features, kernels, side", [((32, 16, 8), (9, 5, 3), dense.CROP_PX), ((8, 8), (5, 7), 20),
+                                                     ((4,), (3,), 9), ((32, 16, 8), (9, 5, 3), 61)])
+def test_centre_outputs_alone_equal_the_full_maps_centre(features, kernels, side):
+    """Training reads only the crop's centre pixel, through the last transposed convolution's
+    window: the same numbers as the full maps there, for other kernels and for crops that
+    are no multiple of the network's stride (padded) too. Parameters far from their
+    initial scale make every input pixel the centre can see matter (a window one pixel
+    too small moves the outputs by hundreds)."""
+    m = dense.init(jax.random.PRNGKey(1), features, kernels)
+    noise = jax.tree.map(lambda p: 0.3 * jax.random.normal(jax.random.PRNGKey(2), p.shape), m.params)
+    m = m.replace(params=jax.tree.map(jnp.add, m.params, noise))
+    crops = jax.random.uniform(jax.random.PRNGKey(3), (5, side, side))
+    full = np.asarray(dense.centre_outputs(dense.apply(m, crops)))
+    centre = np.asarray(dense.apply_centre(m, crops))
+    assert centre.shape == (5, len(dense.OUTPUTS))
+    np.testing.assert_allclose(centre, full, rtol=1e-5, atol=1e-5 * np.abs(full).max())
+    with pytest.raises(ValueError, match="square"):
+        dense.apply_centre(m, crops[:, :, :-1])
+
+
 def test_angle_encoding_round_trips():
     t = np.linspace(-math.pi / 2, math.pi / 2, 181, endpoint=False)
     def circular_error(a):  # angles of closing lines: t and t + pi are the same line

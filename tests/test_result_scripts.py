@@ -222,6 +222,9 @@ workdir = args["--config.workdir"]
 with open(os.path.join(workdir, "summary.md"), "w") as f:
     f.write("config " + args["--config"] + "\\n")
 time.sleep(float(args.get("--sleep", "0")))
+if "--big" in args:  # a data file over the packing limit, beside the summary
+    with open(os.path.join(workdir, "attempts.npz"), "wb") as f:
+        f.write(b"x" * int(args["--big"]))
 """
 
 
@@ -250,6 +253,25 @@ def test_run_evals_one_at_a_time_stops_a_run_at_the_deadline_and_skips_the_rest(
     with tarfile.open(out / "slow.tgz") as tar:
         assert "configs/slow.py" in tar.extractfile("slow/summary.md").read().decode()
         assert "stopped at the deadline" in tar.extractfile("slow/run.log").read().decode()
+
+
+def test_run_evals_leaves_files_over_the_limit_out_of_the_tarball_and_names_them(tmp_path):
+    """A device machine returns files of at most 16 MiB: a run's big data file stays behind,
+    its summary and log are packed, and the output says what was left out."""
+    fake = tmp_path / "fake_run.py"
+    fake.write_text(FAKE_RUN)
+    out = tmp_path / "out"
+    limit = script("run_evals").PACK_FILE_LIMIT_BYTES
+    proc = subprocess.run(
+        [sys.executable, os.path.join(ROOT, "scripts", "run_evals.py"), "--out", str(out), "--workroot", str(tmp_path / "w"),
+         "--one_at_a_time", f"data={fake}:--big={limit + 1}"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "data: left out of data.tgz" in proc.stdout and "data/attempts.npz" in proc.stdout
+    with tarfile.open(out / "data.tgz") as tar:
+        assert sorted(tar.getnames()) == ["data", "data/run.log", "data/summary.md"]
+    assert (tmp_path / "w" / "data" / "attempts.npz").stat().st_size == limit + 1  # kept on the machine
 
 
 def test_run_evals_refuses_two_runs_of_one_name(tmp_path):
