@@ -332,7 +332,8 @@ def train_dense(config, log=print) -> dict:
         save_dataset(workdir / "attempts.npz", arrays, data_summary, config.data)
         rate = data_summary["attempts_per_s_after_compile"]
         log(f"grasp data: {data_summary['attempts']:,} attempts in {data_summary['wall_s']:.1f} s"
-            + (f" ({rate:,.0f} attempts/s after the first call)" if rate else "")
+            + (f" ({rate:,.0f} attempts/s after the first call)" if rate and rate >= 10 else
+               f" ({rate:.2f} attempts/s after the first call)" if rate else "")
             + f", success rate {data_summary['success_rate']:.3f}; written to {workdir / 'attempts.npz'}")
     dense_training.check_config(config.train)
     result = dense_training.train(config.train, arrays, workdir, log)

@@ -1,9 +1,9 @@
 """Training of the dense grasp network (idt_jax/dense.py) on executed attempts.
 
 The attempts (crops, grasps, outcomes; ``envs/grasp_data.py``) sit on the device as arrays;
-``log_every`` steps run as one jitted ``lax.scan``, each drawing its minibatch with
-``fold_in(key, step)``, dequantising the uint8 crops and turning and mirroring them at
-random (:func:`dense.augment`). Scenes are split, not attempts: the held-out attempts come
+``log_every`` steps run as one jitted ``lax.scan`` (on a CPU as one call per step), each
+drawing its minibatch with ``fold_in(key, step)``, dequantising the uint8 crops and turning
+and mirroring them at random (:func:`dense.augment`). Scenes are split, not attempts: the held-out attempts come
 from scenes the network never saw (``heldout_fraction`` of them, the last ones).
 """
 
@@ -85,10 +85,21 @@ def split(arrays: dict, heldout_fraction: float) -> tuple[Attempts, Attempts]:
     return parts[0], parts[1]
 
 
+METRICS_BATCH = 4096  # held-out crops per network call: 1M attempts' held-out tenth at once
+# would hold ~14 GB of first-layer activations
+
+
+@jax.jit
+def _centre_outputs_in_batches(model: dense.DenseModel, crops: jax.Array) -> jax.Array:
+    """(N, S, S) uint8 crops -> (N, 4) centre outputs, METRICS_BATCH crops per network call."""
+    return jax.lax.map(lambda crop: dense.apply_centre(model, dense.dequantise(crop[None]))[0], crops,
+                       batch_size=METRICS_BATCH)
+
+
 def metrics_of(model: dense.DenseModel, data: Attempts, c) -> dict:
     """Held-out loss, accuracy of the success prediction at 0.5, the base rate, and the
     success rate of the attempts the network ranks in its top decile."""
-    out = dense.apply_centre(model, dense.dequantise(data.crops))
+    out = _centre_outputs_in_batches(model, data.crops)
     loss = dense.loss_fn(out, data.labels, c.stroke_m, c.angle_weight, c.width_weight)
     p = jax.nn.sigmoid(out[:, 0])
     y = data.labels.success
@@ -101,7 +112,12 @@ def metrics_of(model: dense.DenseModel, data: Attempts, c) -> dict:
     )
 
 
-def make_train_chunk(c):
+def make_train_chunk(c, loop: str | None = None):
+    """-> (optimiser, chunk): ``chunk(model, opt_state, t, key, data)`` runs ``c.log_every``
+    steps -> (model, opt_state, t, losses (log_every,)). ``loop``: "scan" (one program),
+    "steps" (one call per step) or None, the backend's faster one."""
+    if loop not in (None, "scan", "steps"):
+        raise ValueError(f"loop must be 'scan', 'steps' or None, got {loop!r}")
     tx = optax.adam(c.learning_rate)
 
     def step(carry, key_and_data):
@@ -121,13 +137,29 @@ def make_train_chunk(c):
         return (model.replace(params=optax.apply_updates(model.params, updates)), opt_state, t + 1), loss
 
     @jax.jit
-    def chunk(model, opt_state, t, key, data):
+    def scanned(model, opt_state, t, key, data):
         (model, opt_state, t), losses = jax.lax.scan(
             lambda carry, _: step(carry, (key, data)), (model, opt_state, t), None, length=c.log_every
         )
         return model, opt_state, t, losses
 
-    return tx, chunk
+    @jax.jit
+    def one_step(model, opt_state, t, key, data):
+        (model, opt_state, t), loss = step((model, opt_state, t), (key, data))
+        return model, opt_state, t, loss
+
+    def stepped(model, opt_state, t, key, data):
+        losses = []
+        for _ in range(c.log_every):
+            model, opt_state, t, loss = one_step(model, opt_state, t, key, data)
+            losses.append(loss)
+        return model, opt_state, t, jnp.stack(losses)
+
+    # XLA's CPU backend runs these convolutions ~10x slower inside a loop than in a program
+    # of their own (a 64-crop step: 2 s in a scan, 0.2 s jitted alone, on 2 cores), so on a
+    # CPU each step is its own call; the steps and their keys are the same.
+    loop = loop or ("steps" if jax.default_backend() == "cpu" else "scan")
+    return tx, (stepped if loop == "steps" else scanned)
 
 
 def train(c, arrays: dict, workdir, log=print) -> dict:

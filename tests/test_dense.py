@@ -197,3 +197,63 @@ def test_compiled_init_gives_flax_eager_init():
     model = dense.init(key, features=(2, 3), kernels=(3, 3))
     eager = model.net.init(key, jnp.zeros((1, dense.CROP_PX, dense.CROP_PX), jnp.float32))["params"]
     chex.assert_trees_all_equal(model.params, eager)  # structure and every value, exactly
+
+
+def test_heldout_figures_match_a_numpy_statement_of_them(monkeypatch):
+    """dense_training.metrics_of in batches of crops (here 7, so the last batch is partial)
+    against the figures written out from the network's full maps."""
+    from idt_jax import dense_training
+
+    monkeypatch.setattr(dense_training, "METRICS_BATCH", 7)
+    dense_training._centre_outputs_in_batches.clear_cache()
+    rng = np.random.default_rng(4)
+    n = 30
+    crops = rng.integers(0, 90, (n, 16, 16), dtype=np.uint8)
+    success = (rng.random(n) < 0.4).astype(np.float32)
+    angle = rng.uniform(-1.5, 1.5, n).astype(np.float32)
+    width = rng.uniform(0.03, 0.085, n).astype(np.float32)
+    data = dense_training.Attempts(crops=jnp.asarray(crops), labels=dense.AttemptLabels(
+        success=jnp.asarray(success), angle=jnp.asarray(angle), width=jnp.asarray(width)))
+    m = dense.init(jax.random.PRNGKey(5), (8, 8), (5, 3))
+    m = m.replace(params=jax.tree.map(lambda p: p + 0.2 * jax.random.normal(jax.random.PRNGKey(6), p.shape), m.params))
+    c = dense_training.default_config()
+    got = dense_training.metrics_of(m, data, c)
+    dense_training._centre_outputs_in_batches.clear_cache()
+
+    out = np.asarray(dense.centre_outputs(dense.apply(m, dense.dequantise(jnp.asarray(crops)))), np.float64)
+    logit, c2, s2, w = out.T
+    p = 1 / (1 + np.exp(-logit))
+    bce = np.mean(np.maximum(logit, 0) - logit * success + np.log1p(np.exp(-np.abs(logit))))
+    err = success * ((c2 - np.cos(2 * angle)) ** 2 + (s2 - np.sin(2 * angle)) ** 2 + (w - width / c.stroke_m) ** 2)
+    top = p >= np.quantile(p, 0.9)
+    assert got["loss"] == pytest.approx(bce + err.sum() / max(success.sum(), 1), rel=1e-4)
+    assert got["accuracy"] == pytest.approx(np.mean((p > 0.5) == (success > 0.5)))
+    assert got["base_rate"] == pytest.approx(success.mean())
+    assert got["top_decile_success"] == pytest.approx(success[top].sum() / top.sum())
+
+
+def test_training_one_call_per_step_equals_the_scanned_chunk():
+    """On a CPU each training step is its own call (XLA runs these convolutions far slower
+    inside a loop); the steps, their minibatches and their keys are the scan's."""
+    from idt_jax import dense_training
+
+    rng = np.random.default_rng(7)
+    n = 24
+    data = dense_training.Attempts(crops=jnp.asarray(rng.integers(0, 90, (n, 16, 16), dtype=np.uint8)),
+                                   labels=dense.AttemptLabels(success=jnp.asarray(rng.random(n) < 0.5, jnp.float32),
+                                                              angle=jnp.asarray(rng.uniform(-1.5, 1.5, n), jnp.float32),
+                                                              width=jnp.full(n, 0.05, jnp.float32)))
+    c = dense_training.default_config()
+    c.batch_size, c.log_every = 6, 3
+    m = dense.init(jax.random.PRNGKey(8), (4, 4), (3, 3))
+    results = {}
+    for loop in ("scan", "steps"):
+        tx, chunk = dense_training.make_train_chunk(c, loop)
+        results[loop] = chunk(m, tx.init(m.params), jnp.int32(0), jax.random.PRNGKey(9), data)
+    (m_scan, _, t_scan, loss_scan), (m_steps, _, t_steps, loss_steps) = results["scan"], results["steps"]
+    assert int(t_scan) == int(t_steps) == 3 and loss_steps.shape == (3,)
+    np.testing.assert_allclose(np.asarray(loss_steps), np.asarray(loss_scan), rtol=1e-5)
+    chex.assert_trees_all_close(m_steps.params, m_scan.params, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(np.asarray(m_steps.params["Conv_0"]["kernel"]), np.asarray(m.params["Conv_0"]["kernel"]))
+    with pytest.raises(ValueError, match="loop"):
+        dense_training.make_train_chunk(c, "while")
