@@ -2,7 +2,7 @@
 full output maps' centre pixel against `dense.apply_centre` (the same numbers, the last
 transposed convolution on a window only), in one process, alternating.
 
-    python bench/bench_dense_train.py [--batch 512] [--steps 200] [--repeats 5] [--out F.json]
+    python bench/bench_dense_train.py [--batch 512] [--steps 200] [--repeats 5] [--loop scan|steps] [--out F.json]
 
 Synthetic crops and labels (random heights and outcomes): the step's arithmetic does not
 depend on the values. A step is drawing a minibatch from the device-resident set, the
@@ -23,7 +23,7 @@ import optax
 from idt_jax import dense
 
 
-def make_chunk(centre: bool, batch: int, steps: int):
+def make_chunk(centre: bool, batch: int, steps: int, loop: str):
     tx = optax.adam(1e-3)
 
     def outputs(model, crops):
@@ -42,11 +42,20 @@ def make_chunk(centre: bool, batch: int, steps: int):
         return (model, opt_state, key, crops, labels), loss
 
     @jax.jit
-    def chunk(model, opt_state, key, crops, labels):
+    def scanned(model, opt_state, key, crops, labels):
         (model, opt_state, *_), losses = jax.lax.scan(step, (model, opt_state, key, crops, labels), jnp.arange(steps))
         return model, opt_state, losses
 
-    return tx, chunk
+    one_step = jax.jit(step)
+
+    def stepped(model, opt_state, key, crops, labels):  # dense_training's loop on a CPU
+        carry, losses = (model, opt_state, key, crops, labels), []
+        for t in range(steps):
+            carry, loss = one_step(carry, t)
+            losses.append(loss)
+        return carry[0], carry[1], jnp.stack(losses)
+
+    return tx, (stepped if loop == "steps" else scanned)
 
 
 def main():
@@ -55,8 +64,11 @@ def main():
     p.add_argument("--steps", type=int, default=200, help="steps per timed call (one lax.scan)")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--attempts", type=int, default=65536, help="size of the synthetic set on the device")
+    p.add_argument("--loop", choices=("scan", "steps"), default=None,
+                   help="one lax.scan per timed call, or one call per step; default: dense_training's for this backend")
     p.add_argument("--out", default="")
     a = p.parse_args()
+    a.loop = a.loop or ("steps" if jax.default_backend() == "cpu" else "scan")
     rng = np.random.default_rng(0)
     crops = jnp.asarray(rng.integers(0, 120, (a.attempts, dense.CROP_PX, dense.CROP_PX), dtype=np.uint8))
     labels = dense.AttemptLabels(
@@ -68,7 +80,7 @@ def main():
     key = jax.random.PRNGKey(1)
     variants = {}
     for name, centre in (("full maps", False), ("centre window", True)):
-        tx, chunk = make_chunk(centre, a.batch, a.steps)
+        tx, chunk = make_chunk(centre, a.batch, a.steps, a.loop)
         opt_state = tx.init(model.params)
         t0 = time.perf_counter()
         jax.block_until_ready(chunk(model, opt_state, key, crops, labels))
@@ -80,7 +92,7 @@ def main():
             v["times"].append(time.perf_counter() - t0)
     device = jax.devices()[0].device_kind
     rows = {}
-    print(f"dense training step, batch {a.batch}, {a.steps} steps per call, median of {a.repeats}; {device}")
+    print(f"dense training step, batch {a.batch}, {a.steps} steps per timed call ({a.loop}), median of {a.repeats}; {device}")
     print("| loss read from | steps/s | crops/s | first call s |")
     print("| --- | --- | --- | --- |")
     for name, v in variants.items():
