@@ -3,7 +3,7 @@ idt_jax/dense.py): first the attempts are generated (on the device; written to
 ``<workdir>/attempts.npz``), then the network trains on them.
 
     python train.py --config configs/dense.py            # 1M attempts, one GPU
-    python train.py --config=configs/dense.py:quick      # CPU-sized (~13 minutes on 2 cores; a weak network)
+    python train.py --config=configs/dense.py:quick      # CPU-sized (~11 minutes on 2 cores; a weak network)
     python train.py --config configs/dense.py --config.data_path=workdirs/dense/attempts.npz  # retrain only
 """
 
@@ -39,8 +39,8 @@ def get_config(size: str = ""):
         c.train.steps = 20000
         c.train.log_every = 1000
     elif size == "quick":
-        # 128 attempts: about 11 minutes of MJX-JAX physics and compilation on 2 CPU cores
-        # (~4 s an attempt), then 500 steps of ~0.2 s; proves the pipeline, not the network.
+        # 128 attempts: about 8.5 minutes of MJX-JAX physics and compilation on 2 CPU cores
+        # (~4 s an attempt), then 500 steps of ~0.24 s (bench/results/2026-12-25_cpu_dense_quick/); proves the pipeline, not the network.
         c.data.scenes = 32
         c.data.worlds_per_call = 16
         c.train.batch_size = 64
