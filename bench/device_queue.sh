@@ -64,11 +64,13 @@ runs_3=(
   "density_warp=eval.py:--config=configs/eval_density.py --config.figure_scenes=0"
 )
 # 4: the dense network's self-supervised data at a quarter of its size (65,536 scenes x 4 =
-#    262,144 executed attempts; 4,102 attempts/s after the first call on an H200), then 4,000
-#    training steps at a batch of 512 (the network is compute-bound there: ~40 steps/s on an
-#    H200, docs/benchmarks.md), in one process: a trained ggcnn on this machine for call 5.
+#    262,144 executed attempts; 4,102 attempts/s after the first call on an H200, ~325 s),
+#    then the config's 20,000 training steps at a batch of 512 in what is left (~40 steps/s
+#    on an H200 before the centre window, docs/benchmarks.md), in one process. The model is
+#    written every 1,000 steps, so a run stopped at the deadline leaves a ggcnn on this
+#    machine for call 5 too (its model.json: steps_done, complete).
 runs_4=(
-  "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536 --config.train.steps=4000 --config.train.log_every=500"
+  "dense_quarter=train.py:--config=configs/dense.py --config.data.scenes=65536"
 )
 # 5: Table 3 with five methods (the paper's idt, the chosen idt variant, maf, pca and the
 #    ggcnn call 4 trained, its weights copied to idt_jax/weights/ggcnn on the device),

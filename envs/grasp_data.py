@@ -320,7 +320,8 @@ def load_dataset(path) -> dict:
 def train_dense(config, log=print) -> dict:
     """``train.py``'s dense run: generates ``config.data`` attempts (or reads
     ``config.data_path``), trains ``config.train`` on them, writes the model with its
-    config and provenance to ``<workdir>/model``."""
+    config and provenance to ``<workdir>/model``: after every ``log_every`` steps
+    (``steps_done``, ``complete`` in its metadata say how far it got), and at the end."""
     workdir = pathlib.Path(config.workdir)
     if config.data_path:
         arrays = load_dataset(config.data_path)
@@ -336,17 +337,23 @@ def train_dense(config, log=print) -> dict:
                f" ({rate:.2f} attempts/s after the first call)" if rate else "")
             + f", success rate {data_summary['success_rate']:.3f}; written to {workdir / 'attempts.npz'}")
     dense_training.check_config(config.train)
-    result = dense_training.train(config.train, arrays, workdir, log)
+    workdir.mkdir(parents=True, exist_ok=True)
     (workdir / "config.json").write_text(config.to_json(indent=2) + "\n")
-    dense.save_model(workdir / "model", result["model"], {
+    provenance = {
         "config": json.loads(config.to_json()),
         "data": {k: v for k, v in data_summary.items() if k != "object_names"},
-        "heldout": result["final"]["heldout"],
-        "train_attempts": result["train_attempts"],
-        "heldout_attempts": result["heldout_attempts"],
         "device": str(jax.devices()[0].device_kind),
         "jax_version": jax.__version__,
-        "train_wall_s": result["wall_s"],
-    })
+    }
+
+    def save_so_far(model, row):  # a run stopped early (a device call's deadline) keeps its latest model
+        dense.save_model(workdir / "model", model, dict(
+            provenance, heldout=row["heldout"], steps_done=row["step"], complete=row["step"] == config.train.steps,
+            train_wall_s=row["wall_s"]))
+
+    result = dense_training.train(config.train, arrays, workdir, log, after_chunk=save_so_far)
+    dense.save_model(workdir / "model", result["model"], dict(
+        provenance, heldout=result["final"]["heldout"], steps_done=result["final"]["step"], complete=True,
+        train_attempts=result["train_attempts"], heldout_attempts=result["heldout_attempts"], train_wall_s=result["wall_s"]))
     result["data"] = data_summary
     return result

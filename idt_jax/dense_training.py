@@ -162,10 +162,12 @@ def make_train_chunk(c, loop: str | None = None):
     return tx, (stepped if loop == "steps" else scanned)
 
 
-def train(c, arrays: dict, workdir, log=print) -> dict:
+def train(c, arrays: dict, workdir, log=print, after_chunk=None) -> dict:
     """Trains on ``arrays`` (``envs.grasp_data`` records) -> summary with the model.
 
-    Writes ``metrics.jsonl`` and ``model.msgpack/json`` to ``workdir``."""
+    Writes ``metrics.jsonl`` to ``workdir``; ``after_chunk(model, row)``, if given, is called
+    after every ``log_every`` steps with that chunk's metrics row (``step``, ``loss``,
+    ``wall_s``, ``heldout``)."""
     check_config(c)
     workdir = pathlib.Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
@@ -192,5 +194,7 @@ def train(c, arrays: dict, workdir, log=print) -> dict:
             h = row["heldout"]
             log(f"step {row['step']}: loss {row['loss']:.4f}, held-out loss {h['loss']:.4f}, "
                 f"accuracy {h['accuracy']:.3f} (base rate {h['base_rate']:.3f}), top-decile success {h['top_decile_success']:.3f}")
+            if after_chunk is not None:
+                after_chunk(model, row)
     return dict(model=model, final=rows[-1], train_attempts=int(train_data.crops.shape[0]),
                 heldout_attempts=int(heldout.crops.shape[0]), wall_s=time.perf_counter() - t_start)

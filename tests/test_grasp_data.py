@@ -99,6 +99,40 @@ def test_the_network_trains_on_the_records_and_train_py_retrains_from_a_file(gen
     assert "heldout_top_decile_success=" in out.stdout.splitlines()[-1]
     model, meta = dense.load_model(tmp_path / "cli" / "model")
     assert meta["data"]["attempts"] == K and meta["config"]["kind"] == "dense" and meta["train_attempts"] >= 1
+    assert meta["steps_done"] == config.train.steps and meta["complete"] is True
+
+
+@pytest.mark.slow
+def test_a_dense_run_keeps_its_latest_model_after_every_chunk(generated, tmp_path, monkeypatch):
+    """A run stopped before its last step (a device call's deadline) still leaves a loadable
+    model, marked incomplete, with the steps it trained."""
+    c, env, generate, keys, records, _ = generated
+    records = jax.tree.map(np.asarray, records)
+    arrays = {f: getattr(records, f).reshape((-1,) + getattr(records, f).shape[2:]) for f in grasp_data.AttemptRecords.__dataclass_fields__}
+    arrays["scene"] = np.array([0, 0, 1])
+    config = dense_config.get_config("fast")
+    grasp_data.save_dataset(tmp_path / "attempts.npz", arrays, grasp_data.summarise(arrays), config.data)
+    config.data_path = str(tmp_path / "attempts.npz")
+    config.workdir = str(tmp_path / "run")
+    seen = []
+    real_train = dense_training.train
+
+    def train_stopped_after_one_chunk(c_train, arrays, workdir, log, after_chunk):
+        def then_stop(model, row):
+            after_chunk(model, row)
+            seen.append(row["step"])
+            raise KeyboardInterrupt  # what a deadline's kill leaves: nothing after this chunk
+
+        return real_train(c_train, arrays, workdir, log, after_chunk=then_stop)
+
+    monkeypatch.setattr(dense_training, "train", train_stopped_after_one_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        grasp_data.train_dense(config, log=lambda *_: None)
+    assert seen == [config.train.log_every]
+    model, meta = dense.load_model(tmp_path / "run" / "model")
+    assert meta["steps_done"] == config.train.log_every < config.train.steps and meta["complete"] is False
+    assert np.isfinite(meta["heldout"]["loss"])
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["kind"] == "dense"
 
 
 def test_bad_generator_configs_are_refused():
