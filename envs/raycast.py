@@ -232,11 +232,11 @@ def cast_culled(cands: Candidates, geom_size, geom_xpos, geom_xmat, origin, dirs
     ``dirs`` (R, 3) the image's row-major directions (those ``tiles`` was made from);
     ``k``: geoms tested per tile, per type (``{SPHERE: 4, CAPSULE: 4, BOX: 8}``; planes are
     always tested); ``chunks``: the tiles are cast in that many sequential passes (memory
-    at many worlds; it must divide the tile count: a ValueError names the nearest that do); ``recast_tiles``: up to
-    this many tiles that met more geoms than ``k`` are cast again against every candidate
-    (the first ones in tile order; 0: none). -> (distance (R,), geom id (R,), tiles left
-    as holes (int32 scalar): the overflowed tiles beyond ``recast_tiles``, whose pixels
-    are -1 / -1)."""
+    at many worlds; it must divide the tile count: a ValueError names the nearest that
+    do); ``recast_tiles``: up to this many tiles that met more geoms than ``k`` are cast
+    again against every candidate (the first ones in tile order; 0: none). -> (distance
+    (R,), geom id (R,), tiles left as holes (int32 scalar): the overflowed tiles beyond
+    ``recast_tiles``, whose pixels are -1 / -1)."""
     geom_size, geom_xpos, geom_xmat, dirs = (jnp.asarray(x) for x in (geom_size, geom_xpos, geom_xmat, dirs))
     n_tiles = tiles.axis.shape[0]
     chunks = checked_passes(int(chunks), n_tiles, "tiles")

@@ -3,8 +3,9 @@
 The attempts (crops, grasps, outcomes; ``envs/grasp_data.py``) sit on the device as arrays;
 ``log_every`` steps run as one jitted ``lax.scan`` (on a CPU as one call per step), each
 drawing its minibatch with ``fold_in(key, step)``, dequantising the uint8 crops and turning
-and mirroring them at random (:func:`dense.augment`). Scenes are split, not attempts: the held-out attempts come
-from scenes the network never saw (``heldout_fraction`` of them, the last ones).
+and mirroring them at random (:func:`dense.augment`). Scenes are split, not attempts: the
+held-out attempts come from scenes the network never saw (``heldout_fraction`` of them,
+the last ones).
 """
 
 from __future__ import annotations
@@ -155,9 +156,9 @@ def make_train_chunk(c, loop: str | None = None):
             losses.append(loss)
         return model, opt_state, t, jnp.stack(losses)
 
-    # XLA's CPU backend runs these convolutions ~10x slower inside a loop than in a program
-    # of their own (a 64-crop step: 2 s in a scan, 0.2 s jitted alone, on 2 cores), so on a
-    # CPU each step is its own call; the steps and their keys are the same.
+    # XLA's CPU backend runs these convolutions ~8x slower inside a loop than in a program
+    # of their own (a 64-crop step: 1.8 s in a scan, 0.22 s jitted alone, on 2 cores;
+    # docs/benchmarks.md), so on a CPU each step is its own call, with the same keys.
     loop = loop or ("steps" if jax.default_backend() == "cpu" else "scan")
     return tx, (stepped if loop == "steps" else scanned)
 
