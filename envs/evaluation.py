@@ -41,7 +41,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from envs import clutter, objects, protocols, report, scene, video
 from envs import sensing as sensing_lib
 from envs import grasp_execution as ge
-from idt_jax import planner
+from idt_jax import model_files, planner
 from idt_jax import policies as policies_lib
 
 
@@ -438,6 +438,7 @@ def _result(config, env, summaries, rows, wall, complete) -> dict:
     result.update(
         complete=complete,
         physics_impl=env.config.physics_impl,  # "auto" resolved: the implementation that ran
+        weights=model_files.shipped_records(),  # the learned policies' weights, by SHA-256
         wall_s=wall,
         trials=len(rows),
         trials_per_s=len(rows) / wall,

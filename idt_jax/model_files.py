@@ -79,3 +79,17 @@ def load(path, template_of: Callable[[dict, jax.Array], Any], what: str = "model
     if not all(finite):
         raise CheckpointError(f"{what} checkpoint {weights} holds non-finite parameters (NaN or inf): a diverged training run?")
     return template.replace(params=jax.tree.map(jnp.asarray, params)), meta
+
+
+def shipped_records(weights_dir=None) -> dict:
+    """{name: record} of the model files in ``weights_dir`` (default :data:`WEIGHTS_DIR`):
+    each weights file's SHA-256 as its JSON records it, and, where the JSON has them, how far
+    its training got (``steps_done``, ``complete``). What an evaluation ran with: a
+    summary names the weights, not only the policies. Reads the JSON files only."""
+    records = {}
+    for meta_path in sorted(pathlib.Path(weights_dir or WEIGHTS_DIR).glob("*.json")):
+        if not meta_path.with_suffix(".msgpack").is_file():
+            continue
+        meta = json.loads(meta_path.read_text())
+        records[meta_path.stem] = {k: meta[k] for k in ("sha256", "steps_done", "complete") if k in meta}
+    return records

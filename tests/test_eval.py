@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from envs import evaluation, report, video
+from idt_jax import model_files
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -120,6 +121,8 @@ def test_paper_protocol_summary_and_trials(paper_run):
     check_rate(e)
     # summary.json is written last and times the files before it (the figures included).
     assert 0 < summary["outputs_s"] < summary["wall_s"]
+    # It names the shipped weights the learned policies ran with, by their SHA-256.
+    assert summary["weights"]["iaf17"]["sha256"] == json.load(open(model_files.WEIGHTS_DIR / "iaf17.json"))["sha256"]
     assert os.path.getmtime(os.path.join(c.workdir, "summary.json")) >= os.path.getmtime(os.path.join(c.workdir, "success.png"))
     # Each of the 2 scenes' 3 objects is attempted at most once (never twice).
     assert e["scenes"] == 2

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from idt_jax import datagen, gpem
+from idt_jax import datagen, gpem, model_files
 from idt_jax.tiles import IAF17, MAF9
 
 
@@ -119,3 +119,22 @@ def test_compiled_init_gives_flax_eager_init(layout):
     net = gpem.make_net(layout, arch["head"], arch["features"], arch["kernel"], arch["dense"], arch["input_pool"])
     eager = net.init(key, jnp.zeros((1, layout.tile_px, layout.tile_px), jnp.float32))["params"]
     chex.assert_trees_all_equal(model.params, eager)  # structure and every value, exactly
+
+
+def test_shipped_records_name_each_weights_file_by_its_checksum(tmp_path):
+    """What an evaluation's summary records of the weights: every shipped model file's
+    SHA-256 (the JSON's, which loading checks against the bytes) and, where given, how far
+    its training got; a JSON without its weights file is no shipped model."""
+    import hashlib
+    import json
+
+    records = model_files.shipped_records()
+    assert {"iaf17", "maf9", "iaf17_tip"} <= set(records)
+    for name, record in records.items():
+        blob = (model_files.WEIGHTS_DIR / f"{name}.msgpack").read_bytes()
+        assert record["sha256"] == hashlib.sha256(blob).hexdigest()
+    model_files.save(tmp_path / "partial", {"w": np.ones(3)}, {"kind": "test"}, {"steps_done": 1000, "complete": False})
+    (tmp_path / "orphan.json").write_text(json.dumps({"sha256": "0" * 64}))
+    assert model_files.shipped_records(tmp_path) == {
+        "partial": {"sha256": hashlib.sha256((tmp_path / "partial.msgpack").read_bytes()).hexdigest(),
+                    "steps_done": 1000, "complete": False}}
