@@ -347,9 +347,9 @@ def train_dense(config, log=print) -> dict:
     }
 
     def save_so_far(model, row):  # a run stopped early (a device call's deadline) keeps its latest model
-        dense.save_model(workdir / "model", model, dict(
-            provenance, heldout=row["heldout"], steps_done=row["step"], complete=row["step"] == config.train.steps,
-            train_wall_s=row["wall_s"]))
+        if row["step"] < config.train.steps:  # the last chunk's model is written below, complete
+            dense.save_model(workdir / "model", model, dict(
+                provenance, heldout=row["heldout"], steps_done=row["step"], complete=False, train_wall_s=row["wall_s"]))
 
     result = dense_training.train(config.train, arrays, workdir, log, after_chunk=save_so_far)
     dense.save_model(workdir / "model", result["model"], dict(

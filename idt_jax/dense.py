@@ -213,7 +213,7 @@ def centre_outputs(maps: jax.Array) -> jax.Array:
 
 def apply_centre(model: DenseModel, crops: jax.Array) -> jax.Array:
     """(N, S, S) square height crops -> (N, 4): ``centre_outputs(apply(model, crops))``
-    (the same numbers to float rounding), at about a quarter of the arithmetic: what
+    (the same numbers to float rounding), at about a fifth of the arithmetic: what
     training and its held-out figures read."""
     n, h, w = crops.shape
     if h != w:

@@ -113,10 +113,20 @@ def metrics_of(model: dense.DenseModel, data: Attempts, c) -> dict:
     )
 
 
-def make_train_chunk(c, loop: str | None = None):
+def default_loop() -> str:
+    """The training loop that is faster on this backend (see :func:`make_train_chunk`)."""
+    # XLA's CPU backend runs these convolutions ~8x slower inside a loop than in a program
+    # of their own (a 64-crop step: 1.8 s in a scan, 0.22 s jitted alone, on 2 cores;
+    # docs/benchmarks.md), so on a CPU each step is its own call, with the same keys.
+    return "steps" if jax.default_backend() == "cpu" else "scan"
+
+
+def make_train_chunk(c, loop: str | None = None, outputs=dense.apply_centre):
     """-> (optimiser, chunk): ``chunk(model, opt_state, t, key, data)`` runs ``c.log_every``
     steps -> (model, opt_state, t, losses (log_every,)). ``loop``: "scan" (one program),
-    "steps" (one call per step) or None, the backend's faster one."""
+    "steps" (one call per step) or None, :func:`default_loop`. ``outputs(model, crops)`` ->
+    (N, 4) centre outputs the loss reads (bench/bench_dense_train.py passes the full maps'
+    centre to time against)."""
     if loop not in (None, "scan", "steps"):
         raise ValueError(f"loop must be 'scan', 'steps' or None, got {loop!r}")
     tx = optax.adam(c.learning_rate)
@@ -130,7 +140,7 @@ def make_train_chunk(c, loop: str | None = None):
         labels = dense.AttemptLabels(success=data.labels.success[idx], angle=angles, width=data.labels.width[idx])
 
         def loss_of(params):
-            out = dense.apply_centre(model.replace(params=params), crops)
+            out = outputs(model.replace(params=params), crops)
             return dense.loss_fn(out, labels, c.stroke_m, c.angle_weight, c.width_weight)
 
         loss, grads = jax.value_and_grad(loss_of)(model.params)
@@ -156,11 +166,7 @@ def make_train_chunk(c, loop: str | None = None):
             losses.append(loss)
         return model, opt_state, t, jnp.stack(losses)
 
-    # XLA's CPU backend runs these convolutions ~8x slower inside a loop than in a program
-    # of their own (a 64-crop step: 1.8 s in a scan, 0.22 s jitted alone, on 2 cores;
-    # docs/benchmarks.md), so on a CPU each step is its own call, with the same keys.
-    loop = loop or ("steps" if jax.default_backend() == "cpu" else "scan")
-    return tx, (stepped if loop == "steps" else scanned)
+    return tx, (stepped if (loop or default_loop()) == "steps" else scanned)
 
 
 def train(c, arrays: dict, workdir, log=print, after_chunk=None) -> dict:
